@@ -1,0 +1,32 @@
+# Two commands on a fresh machine with Python 3.11, git and make:
+#   make demo   set up .venv, build the FMUs and SSPs, run the paper's comparisons, write out/
+#   make test   set up .venv, build, lint, run the whole test suite
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed-stamp
+
+.PHONY: venv build demo test lint clean
+
+venv: $(STAMP)
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	touch $(STAMP)
+
+build: $(STAMP)
+	$(BIN)/python build_fmu.py
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+
+test: build lint
+	$(BIN)/python -m pytest -n 2
+
+demo: build
+	$(BIN)/pan-fmu demo --out out
+
+clean:
+	rm -rf build out

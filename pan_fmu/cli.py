@@ -1,0 +1,58 @@
+"""The ``pan-fmu`` command line.
+
+Each sub-command lives in the module named after its concept; this module only dispatches.
+A command module ``M`` registered under ``name`` provides ``M.configure_<name>(parser)`` (adds
+the arguments) and ``M.run_<name>(args) -> int`` (does the work, returns the exit status).
+Modules are imported only when their command is chosen or ``--help`` is asked for, so a
+command's heavy imports never slow another command down.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+DESCRIPTION = "Adaptive fault-tolerant control allocation (PAN + RLS) as FMI co-simulation FMUs."
+
+#: command name -> (module, one-line help)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "build": ("pan_fmu.build", "build every FMU and SSP archive into build/"),
+    "run": ("pan_fmu.experiment", "co-simulate one scenario with one allocator"),
+    "compare": ("pan_fmu.experiment", "co-simulate one scenario with every allocator"),
+    "bench": ("pan_fmu.benchmark", "print the paper's Table II for this implementation"),
+    "campaign": ("pan_fmu.campaign", "Monte Carlo fault campaign on Dask"),
+    "demo": ("pan_fmu.experiment", "build, compare both scenarios, bench: what `make demo` runs"),
+}
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are one line on stderr and exit status 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """Return the parser; only ``command``'s module is imported and its arguments configured."""
+    parser = _Parser(prog="pan-fmu", description=DESCRIPTION)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    for name, (module_name, help_text) in COMMANDS.items():
+        cmd = sub.add_parser(name, help=help_text, description=help_text)
+        if name == command:
+            module = importlib.import_module(module_name)
+            getattr(module, f"configure_{name}")(cmd)
+            cmd.set_defaults(_run=getattr(module, f"run_{name}"))
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``pan-fmu`` console script."""
+    argv = sys.argv[1:] if argv is None else argv
+    command = next((a for a in argv if not a.startswith("-")), None)
+    args = build_parser(command).parse_args(argv)
+    return int(args._run(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
