@@ -1,0 +1,353 @@
+"""The allocator interface: argument checks, rate limits, the per-w factorisation cache, results.
+
+Every strategy solves the same problem: given the control matrix ``B`` (n x m), the actuators'
+box ``umin <= u <= umax`` and the effectiveness estimate ``w`` (the diagonal of ``W`` in equation
+(6) of Tohidi et al. 2016), find ``u`` with ``B diag(w) u = v`` (equation (8)). A strategy only
+implements :meth:`Allocator._solve`; this base class checks the arguments once, at construction,
+turns NaN or Inf demands into a safe answer, narrows the box by the rate limits, caches the
+factorisation of ``B_f = B diag(w)`` per ``w`` and builds the :class:`AllocationResult`.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import numpy as np
+
+#: status name -> the Integer an FMU reports
+STATUS_CODES: dict[str, int] = {"exact": 0, "scaled": 1, "fallback": 2, "invalid-input": 3}
+
+#: relative tolerance of "exact": ``||B_f u - v||_inf <= EXACT_RTOL * ||v||_inf``
+EXACT_RTOL = 1e-9
+
+#: relative singular-value threshold that decides the numerical rank of ``B_f``
+RANK_RTOL = 1e-10
+
+
+@dataclass(frozen=True, slots=True)
+class AllocationResult:
+    """What one call of :meth:`Allocator.allocate` returns.
+
+    Attributes
+    ----------
+    u : ndarray, shape (m,)
+        Actuator commands, always finite and within the box of this call.
+    status : str
+        ``"exact"`` (``achieved == v``), ``"scaled"`` (``v`` unattainable; ``achieved`` is ``v``
+        scaled down, direction kept), ``"fallback"`` (``v`` unattainable or the method gave up;
+        ``achieved`` is a best effort in another direction) or ``"invalid-input"`` (NaN or Inf
+        in ``v`` or ``w``; ``u`` is the point of the box nearest to zero: no effort, or with
+        rate limits the fastest move towards it).
+    achieved : ndarray, shape (n,)
+        ``B diag(w) u``, the virtual control this ``u`` produces if ``w`` is right.
+    iterations : int
+        Steps of the method's search (PAN steps, RPI redistributions, solver iterations).
+    """
+
+    u: np.ndarray
+    status: str
+    achieved: np.ndarray
+    iterations: int
+
+    @property
+    def status_code(self) -> int:
+        """The status as the Integer of :data:`STATUS_CODES`."""
+        return STATUS_CODES[self.status]
+
+
+@dataclass(frozen=True, slots=True)
+class Factorisation:
+    """SVD-based factors of ``B_f = B diag(w)``, computed once per ``w``.
+
+    Attributes
+    ----------
+    Bf : ndarray, shape (n, m)
+        ``B diag(w)``.
+    pinv : ndarray, shape (m, n)
+        Moore-Penrose pseudo-inverse ``P_f`` of ``B_f`` (equation (11), rank-safe).
+    null : ndarray, shape (m, m - rank)
+        Orthonormal basis ``N_f`` of the null space of ``B_f`` (equation (14)); orthonormal
+        columns are the optimal choice of Lemma 2 and Remark 1 of the paper.
+    rank : int
+        Numerical rank ``k'`` of ``B_f`` (equation (9)).
+    """
+
+    Bf: np.ndarray
+    pinv: np.ndarray
+    null: np.ndarray
+    rank: int
+
+
+def factorise(Bf: np.ndarray) -> Factorisation:
+    """Return the :class:`Factorisation` of ``Bf`` from one full SVD.
+
+    Parameters
+    ----------
+    Bf : ndarray, shape (n, m)
+        Effective control matrix ``B diag(w)``.
+
+    Returns
+    -------
+    Factorisation
+
+    Examples
+    --------
+    >>> f = factorise(np.array([[1.0, 1.0, 0.0]]))
+    >>> f.rank, f.null.shape
+    (1, (3, 2))
+    """
+    U, S, Vt = np.linalg.svd(Bf, full_matrices=True)
+    tol = RANK_RTOL * S[0] if S.size and S[0] > 0.0 else np.inf
+    rank = int(np.count_nonzero(S > tol))
+    pinv = (Vt[:rank].T / S[:rank]) @ U[:, :rank].T
+    null = np.ascontiguousarray(Vt[rank:].T)
+    return Factorisation(Bf=Bf, pinv=pinv, null=null, rank=rank)
+
+
+def box_origin(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Return the point the normalised methods measure ``u`` from.
+
+    The paper's normalisation (16)-(18) needs ``u^- < 0 < u^+``. Where a box excludes zero or
+    has it on its edge (a one-sided actuator, or a rate-limited step), the search works about the
+    box centre of that actuator instead; elsewhere about zero, as in the paper.
+
+    Parameters
+    ----------
+    lo, hi : ndarray, shape (m,)
+        The box of this call, ``lo < hi``.
+
+    Returns
+    -------
+    ndarray, shape (m,)
+    """
+    return np.where((lo < 0.0) & (hi > 0.0), 0.0, 0.5 * (lo + hi))
+
+
+def _vector(value, size: int, name: str) -> np.ndarray:
+    """Return ``value`` as a finite float vector of ``size``; a scalar is broadcast."""
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        arr = np.full(size, float(arr))
+    if arr.shape != (size,):
+        raise ValueError(f"{name} must have shape ({size},), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite (no NaN or Inf)")
+    return arr
+
+
+def check_problem(B, umin, umax) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Check and convert the allocation problem's data.
+
+    Parameters
+    ----------
+    B : array_like, shape (n, m)
+        Control matrix, finite.
+    umin, umax : array_like, shape (m,) or scalar
+        Actuator bounds, finite, ``umin < umax``. Bounds that exclude zero are supported.
+
+    Returns
+    -------
+    B, umin, umax : ndarray
+        Float copies.
+
+    Raises
+    ------
+    ValueError
+        Naming the offending argument.
+    """
+    B = np.array(B, dtype=float)
+    if B.ndim != 2 or B.shape[0] < 1 or B.shape[1] < 1:
+        raise ValueError(f"B must be a 2-D array of shape (n, m), got shape {B.shape}")
+    if not np.all(np.isfinite(B)):
+        raise ValueError("B must be finite (no NaN or Inf)")
+    m = B.shape[1]
+    umin = _vector(umin, m, "umin").copy()
+    umax = _vector(umax, m, "umax").copy()
+    bad = np.flatnonzero(umin >= umax)
+    if bad.size:
+        raise ValueError(f"umin must be < umax, violated for actuator(s) {(bad + 1).tolist()}")
+    return B, umin, umax
+
+
+class Allocator:
+    """Base class of every allocation strategy.
+
+    Parameters
+    ----------
+    B : array_like, shape (n, m)
+        Control matrix.
+    umin, umax : array_like, shape (m,) or scalar
+        Actuator bounds, ``umin < umax``; a box that excludes zero is supported.
+    rate_min, rate_max : array_like, shape (m,) or scalar, optional
+        Rate limits (units of u per second), ``rate_min < 0 < rate_max``; ``rate_min`` defaults
+        to ``-rate_max``. With them, each call narrows the box to
+        ``[max(umin, u_prev + rate_min dt), min(umax, u_prev + rate_max dt)]`` where ``u_prev``
+        is the previous call's ``u`` (as QCAT's ``qp_sim`` does).
+    dt : float, optional
+        Time between calls, required with rate limits.
+    u0 : array_like, shape (m,), optional
+        ``u_prev`` before the first call; default the point of the box nearest to zero.
+    cache_size : int, optional
+        How many factorisations (one per distinct ``w``) are kept; default 8.
+    """
+
+    #: registry name of the strategy
+    name = ""
+
+    def __init__(
+        self,
+        B,
+        umin,
+        umax,
+        *,
+        rate_min=None,
+        rate_max=None,
+        dt: float | None = None,
+        u0=None,
+        cache_size: int = 8,
+    ) -> None:
+        self.B, self.umin, self.umax = check_problem(B, umin, umax)
+        self.n, self.m = self.B.shape
+        self._rates = self._check_rates(rate_min, rate_max, dt)
+        self.dt = None if self._rates is None else float(dt)
+        if int(cache_size) < 1:
+            raise ValueError(f"cache_size must be >= 1, got {cache_size}")
+        self.cache_size = int(cache_size)
+        self._cache: OrderedDict[bytes, Factorisation] = OrderedDict()
+        self._ones = np.ones(self.m)
+        self._w_last = self._ones
+        self.reset(u0)
+
+    def _check_rates(self, rate_min, rate_max, dt):
+        if rate_max is None:
+            if rate_min is not None:
+                raise ValueError("rate_min needs rate_max")
+            return None
+        rate_max = _vector(rate_max, self.m, "rate_max")
+        rate_min = -rate_max if rate_min is None else _vector(rate_min, self.m, "rate_min")
+        if np.any(rate_max <= 0.0):
+            raise ValueError("rate_max must be > 0")
+        if np.any(rate_min >= 0.0):
+            raise ValueError("rate_min must be < 0")
+        if dt is None or not np.isfinite(dt) or dt <= 0.0:
+            raise ValueError(f"dt must be a finite number > 0 with rate limits, got {dt}")
+        return rate_min, rate_max
+
+    def reset(self, u0=None) -> None:
+        """Forget the previous ``u`` (rate limits start again from ``u0``).
+
+        Parameters
+        ----------
+        u0 : array_like, shape (m,), optional
+            Default: the point of ``[umin, umax]`` nearest to zero.
+        """
+        hold = np.clip(0.0, self.umin, self.umax)
+        if u0 is not None:
+            hold = np.clip(_vector(u0, self.m, "u0"), self.umin, self.umax)
+        self.u_prev = hold
+
+    # ----------------------------------------------------------------------------- factors
+    def factorisation(self, w=None) -> Factorisation:
+        """Return the cached :class:`Factorisation` of ``B diag(w)``.
+
+        The closed loop can use ``factorisation(w).null`` as a cheap null-space basis of
+        ``B diag(w)`` (for the persistent excitation of the estimator): it is the same object
+        the allocator uses, computed once per distinct ``w``.
+
+        Parameters
+        ----------
+        w : array_like, shape (m,), optional
+            Effectiveness; default all ones.
+
+        Returns
+        -------
+        Factorisation
+        """
+        w = self._ones if w is None else _vector(w, self.m, "w")
+        return self._factor(w)
+
+    def null_space(self, w=None) -> np.ndarray:
+        """Return an orthonormal basis (m, m - rank) of the null space of ``B diag(w)``."""
+        return self.factorisation(w).null
+
+    def _factor(self, w: np.ndarray) -> Factorisation:
+        key = w.tobytes()
+        fac = self._cache.get(key)
+        if fac is None:
+            fac = factorise(self.B * w)
+            self._cache[key] = fac
+            if len(self._cache) > self.cache_size:
+                self._cache.popitem(last=False)
+        return fac
+
+    # ----------------------------------------------------------------------------- the call
+    def box(self) -> tuple[np.ndarray, np.ndarray]:
+        """Return the box ``(lo, hi)`` of the next call (the bounds narrowed by rate limits)."""
+        if self._rates is None:
+            return self.umin, self.umax
+        rate_min, rate_max = self._rates
+        lo = np.maximum(self.umin, self.u_prev + rate_min * self.dt)
+        hi = np.minimum(self.umax, self.u_prev + rate_max * self.dt)
+        return lo, hi
+
+    def allocate(self, v, w=None) -> AllocationResult:
+        """Allocate the virtual control ``v`` to the actuators.
+
+        Parameters
+        ----------
+        v : array_like, shape (n,)
+            Demanded virtual control (a scalar is accepted when n = 1).
+        w : array_like, shape (m,), optional
+            Effectiveness estimate, the diagonal of ``W``; default all ones.
+
+        Returns
+        -------
+        AllocationResult
+
+        Raises
+        ------
+        ValueError
+            If ``v`` or ``w`` has the wrong shape (a programming error). NaN or Inf values are
+            not errors: they give ``status="invalid-input"`` and the safe ``u`` nearest to zero.
+        """
+        v = self._runtime_vector(v, self.n, "v")
+        w = self._ones if w is None else self._runtime_vector(w, self.m, "w")
+        lo, hi = self.box()
+        if not (np.isfinite(v).all() and np.isfinite(w).all()):
+            return self._finish(np.clip(0.0, lo, hi), "invalid-input", 0, self._w_last)
+        fac = self._factor(w)
+        self._w_last = w
+        u, status, iterations = self._solve(v, fac, lo, hi)
+        if not np.isfinite(u).all():
+            u, status = np.clip(0.0, lo, hi), "fallback"
+        return self._finish(np.clip(u, lo, hi), status, iterations, w, fac)
+
+    @staticmethod
+    def _runtime_vector(value, size: int, name: str) -> np.ndarray:
+        arr = np.asarray(value, dtype=float)
+        if arr.shape != (size,):
+            if arr.size != size:
+                raise ValueError(f"{name} must have shape ({size},), got {arr.shape}")
+            arr = arr.reshape(size)
+        return arr
+
+    def _finish(self, u, status, iterations, w, fac=None) -> AllocationResult:
+        Bf = self.B * w if fac is None else fac.Bf
+        self.u_prev = u
+        return AllocationResult(u=u, status=status, achieved=Bf @ u, iterations=int(iterations))
+
+    def _solve(
+        self, v: np.ndarray, fac: Factorisation, lo: np.ndarray, hi: np.ndarray
+    ) -> tuple[np.ndarray, str, int]:
+        """Return ``(u, status, iterations)`` for demand ``v`` in the box ``[lo, hi]``."""
+        raise NotImplementedError
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(n={self.n}, m={self.m})"
+
+
+def exact_status(v: np.ndarray, achieved: np.ndarray, otherwise: str = "fallback") -> str:
+    """Return ``"exact"`` if ``achieved`` equals ``v`` to :data:`EXACT_RTOL`, else ``otherwise``."""
+    err = np.max(np.abs(achieved - v)) if v.size else 0.0
+    return "exact" if err <= EXACT_RTOL * max(np.max(np.abs(v)), 1e-300) else otherwise

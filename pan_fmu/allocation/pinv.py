@@ -1,0 +1,31 @@
+"""Pseudo-inverse allocation with clipping, the simplest baseline (equation (11), then clip)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .base import Allocator, Factorisation, box_origin, exact_status
+
+
+class PinvAllocator(Allocator):
+    """``u = clip(P_f v)``: the minimum-norm solution (11), clipped into the box.
+
+    Exact when ``P_f v`` is inside the box; otherwise the clipped ``u`` changes the direction of
+    the achieved virtual control (status ``"fallback"``). Where the box excludes zero, ``u`` is
+    measured from :func:`~pan_fmu.allocation.base.box_origin`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> a = PinvAllocator(np.array([[1.0, 1.0, 1.0]]), -5.0, 5.0)
+    >>> a.allocate([3.0]).u
+    array([1., 1., 1.])
+    """
+
+    name = "pinv"
+
+    def _solve(self, v, fac: Factorisation, lo, hi):
+        origin = box_origin(lo, hi)
+        u = origin + fac.pinv @ (v - fac.Bf @ origin)
+        u = np.clip(u, lo, hi)
+        return u, exact_status(v, fac.Bf @ u), 0
