@@ -1,0 +1,118 @@
+"""What every block of the closed loop shares: parameter validation and output naming.
+
+A *block* is one box of the paper's Figure 1 (plant, observer, controller, allocator) as a plain,
+picklable Python object with the contract of README "Timing convention": ``step(t, h, inputs)``
+reads its inputs at ``t``, advances over ``[t, t + h]`` and returns its outputs at ``t + h`` as a
+:class:`typing.NamedTuple`; the property ``outputs`` gives the same tuple at any time (the start
+values before the first step). :func:`variables` turns such a tuple into the structured FMI
+variable names (``x``, ``u[1]``, ``eta[3]``) used by the FMUs, the master and the result arrays.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import numpy as np
+
+__all__ = ["as_vector", "as_positive", "as_step", "variables"]
+
+
+def as_vector(name: str, value: Any, size: int | None = None) -> np.ndarray:
+    """Return ``value`` as a finite 1-D float array, or raise ValueError naming ``name``.
+
+    Parameters
+    ----------
+    name : str
+        Parameter name used in the error message.
+    value : array_like
+        The value to check; a scalar becomes a length-1 array.
+    size : int, optional
+        Required length.
+
+    Returns
+    -------
+    numpy.ndarray
+        A new float64 array of shape ``(size,)``.
+
+    Examples
+    --------
+    >>> as_vector("umax", [5, 5, 5], 3)
+    array([5., 5., 5.])
+    """
+    try:
+        arr = np.atleast_1d(np.array(value, dtype=float))
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be numeric, got {value!r}") from exc
+    if arr.ndim != 1:
+        raise ValueError(f"{name} must be a vector, got shape {arr.shape}")
+    if size is not None and arr.shape[0] != size:
+        raise ValueError(f"{name} must have length {size}, got {arr.shape[0]}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {arr}")
+    return arr
+
+
+def as_positive(name: str, value: Any) -> float:
+    """Return ``value`` as a finite float > 0, or raise ValueError naming ``name``.
+
+    Examples
+    --------
+    >>> as_positive("h", 0.1)
+    0.1
+    """
+    try:
+        number = float(value)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a number, got {value!r}") from exc
+    if not np.isfinite(number) or number <= 0.0:
+        raise ValueError(f"{name} must be finite and > 0, got {value!r}")
+    return number
+
+
+def as_step(t: float, h: float) -> tuple[float, float]:
+    """Validate the ``(t, h)`` of a ``step`` call: finite ``t``, finite ``h > 0``.
+
+    Examples
+    --------
+    >>> as_step(0, 0.1)
+    (0.0, 0.1)
+    """
+    t = float(t)
+    if not np.isfinite(t):
+        raise ValueError(f"t must be finite, got {t!r}")
+    return t, as_positive("h", h)
+
+
+def variables(outputs: NamedTuple) -> dict[str, float]:
+    """Flatten a block's output tuple into FMI variable names with 1-based indices.
+
+    A scalar field ``x`` gives ``"x"``; an array field ``w`` of length m gives ``"w[1]"`` ...
+    ``"w[m]"``.
+
+    Parameters
+    ----------
+    outputs : NamedTuple
+        The value returned by a block's ``step`` or ``outputs``.
+
+    Returns
+    -------
+    dict
+        Variable name -> value (float, or int for Integer variables).
+
+    Examples
+    --------
+    >>> from typing import NamedTuple
+    >>> class Out(NamedTuple):
+    ...     x: float
+    ...     w: np.ndarray
+    >>> variables(Out(1.0, np.array([1.0, 0.5])))
+    {'x': 1.0, 'w[1]': 1.0, 'w[2]': 0.5}
+    """
+    flat: dict[str, float] = {}
+    for field, value in zip(outputs._fields, outputs, strict=True):
+        if np.ndim(value) == 0:
+            flat[field] = value.item() if isinstance(value, np.generic) else value
+        else:
+            for index, item in enumerate(np.asarray(value).ravel(), start=1):
+                flat[f"{field}[{index}]"] = item.item()
+    return flat

@@ -1,0 +1,264 @@
+"""The paper's unstable scalar plant (section 4.1), its observer and its controller.
+
+The plant is dx/dt = A x + B W(t) u with A = 1.2, B = [1 1 1] (the paper's example after
+Casavola & Garone), faults (45). *Assumption* (SPEC 4.1): the plant is continuous-time and
+integrated exactly under a zero-order hold of u over each communication step, with python-control's
+``c2d(..., "zoh")``; the paper's discrete reading x(t+1) = 1.2 x + B W u with gain -2.2 would make
+the closed loop x(t+1) = -x(t) only marginally stable.
+
+The three blocks share the contract of README "Timing convention" (see :mod:`pan_fmu.blocks`):
+
+* :class:`ScalarPlant` ``step(t, h, u) -> (x, w)``
+* :class:`ScalarObserver` ``step(t, h, x, u) -> (y,)``: y = B W u over the last interval, recovered
+  exactly from two measurements of x by inverting the nominal ZOH model.
+* :class:`ScalarController` ``step(t, h, x) -> (v,)``: v = K (x - r) - A r, K = -2.2.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import control
+import numpy as np
+
+from pan_fmu.blocks import as_positive, as_step, as_vector
+from pan_fmu.faults import FaultSchedule, scalar_faults
+
+__all__ = [
+    "ScalarPlant",
+    "ScalarObserver",
+    "ScalarController",
+    "SquareWave",
+    "PlantOutputs",
+    "ObserverOutputs",
+    "ControllerOutputs",
+    "zoh",
+]
+
+
+class PlantOutputs(NamedTuple):
+    """Outputs of :class:`ScalarPlant`: the state x and the true effectiveness w (m,)."""
+
+    x: float
+    w: np.ndarray
+
+
+class ObserverOutputs(NamedTuple):
+    """Outputs of an observer: y (n,), the generalised force achieved over the last step."""
+
+    y: np.ndarray
+
+
+class ControllerOutputs(NamedTuple):
+    """Outputs of a controller: the virtual control v (n,)."""
+
+    v: np.ndarray
+
+
+def zoh(A: float, B: np.ndarray, h: float) -> tuple[float, np.ndarray]:
+    """Exact zero-order-hold discretisation of dx/dt = A x + B u over a step h (python-control).
+
+    Returns
+    -------
+    Ad : float
+        exp(A h).
+    Bd : ndarray (m,)
+        (exp(A h) - 1) / A * B.
+
+    Examples
+    --------
+    >>> Ad, Bd = zoh(1.2, np.ones(3), 0.1)
+    >>> round(Ad, 6), np.round(Bd, 6)
+    (1.127497, array([0.106247, 0.106247, 0.106247]))
+    """
+    discrete = control.c2d(control.ss(A, np.reshape(B, (1, -1)), 1.0, 0.0), h, method="zoh")
+    return float(discrete.A[0, 0]), np.asarray(discrete.B, dtype=float).ravel()
+
+
+class _ZohCache:
+    """(Ad, Bd) per step length, so a block never rediscretises for a step length seen before."""
+
+    def __init__(self, A: float, B: np.ndarray):
+        self.A, self.B = A, B
+        self._table: dict[float, tuple[float, np.ndarray]] = {}
+
+    def __call__(self, h: float) -> tuple[float, np.ndarray]:
+        if h not in self._table:
+            self._table[h] = zoh(self.A, self.B, h)
+        return self._table[h]
+
+
+class ScalarPlant:
+    """The unstable scalar plant dx/dt = A x + B W(t) u, exact under ZOH (paper (6), (45)).
+
+    Parameters
+    ----------
+    A : float
+        State coefficient (1.2 in the paper).
+    B : array_like, shape (m,)
+        Input row ([1, 1, 1]).
+    x0 : float
+        Initial state.
+    faults : FaultSchedule, optional
+        Effectiveness and stuck actuators over time; default (45). Steps are split at fault
+        instants inside them, so the result does not depend on where faults fall in the grid.
+
+    Examples
+    --------
+    >>> plant = ScalarPlant(x0=1.0)
+    >>> plant.outputs.x
+    1.0
+    >>> round(plant.step(0.0, 0.1, np.zeros(3)).x, 6)
+    1.127497
+    """
+
+    def __init__(self, A: float = 1.2, B=(1.0, 1.0, 1.0), x0: float = 0.0, faults=None):
+        self.A = float(as_vector("A", A, 1)[0])
+        self.B = as_vector("B", B)
+        self.m = self.B.size
+        self.faults = scalar_faults() if faults is None else faults
+        if not isinstance(self.faults, FaultSchedule) or self.faults.m != self.m:
+            raise ValueError(f"faults must be a FaultSchedule for {self.m} actuators")
+        self.x = float(as_vector("x0", x0, 1)[0])
+        self.t = 0.0
+        self._zoh = _ZohCache(self.A, self.B)
+
+    @property
+    def system(self) -> control.StateSpace:
+        """The healthy plant as a continuous-time python-control StateSpace (output x)."""
+        return control.ss(self.A, self.B.reshape(1, -1), 1.0, 0.0)
+
+    @property
+    def outputs(self) -> PlantOutputs:
+        """Current outputs: x and the true effectiveness w in force now."""
+        return PlantOutputs(self.x, self.faults.effectiveness(self.t))
+
+    def step(self, t: float, h: float, u) -> PlantOutputs:
+        """Hold ``u`` over ``[t, t + h]`` and return the outputs at ``t + h``."""
+        t, h = as_step(t, h)
+        u = as_vector("u", u, self.m)
+        x = self.x
+        for start, length in self.faults.substeps(t, h):
+            Ad, Bd = self._zoh(length)
+            x = Ad * x + float(Bd @ self.faults.applied(start, u))
+        self.x, self.t = x, t + h
+        return self.outputs
+
+
+class ScalarObserver:
+    """y over the last step from two measurements of x, inverting the nominal ZOH model exactly.
+
+    With x(t + h) = exp(A h) x(t) + (exp(A h) - 1)/A * y, y = B W u being the force achieved over
+    the step, ``y = (x(t + h) - exp(A h) x(t)) A / (exp(A h) - 1)``. Only A (the nominal model) and
+    the measurements enter; never the plant's B W u.
+
+    Parameters
+    ----------
+    A : float
+        Nominal state coefficient.
+    x0 : float
+        The measurement before the first step (the plant's x0).
+    m : int
+        Number of actuators (length of the ``u`` input).
+
+    Examples
+    --------
+    >>> plant, observer = ScalarPlant(x0=0.5), ScalarObserver(x0=0.5)
+    >>> x = plant.step(0.0, 0.1, [1.0, 1.0, 1.0]).x
+    >>> np.round(observer.step(0.0, 0.1, x, [1.0, 1.0, 1.0]).y, 12)
+    array([3.])
+    """
+
+    def __init__(self, A: float = 1.2, x0: float = 0.0, m: int = 3):
+        self.A = float(as_vector("A", A, 1)[0])
+        self.m = int(m)
+        if self.m < 1:
+            raise ValueError(f"m must be >= 1, got {m!r}")
+        self.x_prev = float(as_vector("x0", x0, 1)[0])
+        self.y = np.zeros(1)
+        self._zoh = _ZohCache(self.A, np.ones(1))
+
+    @property
+    def outputs(self) -> ObserverOutputs:
+        """Current output y (zero before the first step)."""
+        return ObserverOutputs(self.y.copy())
+
+    def step(self, t: float, h: float, x: float, u) -> ObserverOutputs:
+        """Take the measurement ``x`` that ends a step of length ``h``; return y over that step.
+
+        ``u`` (the allocator's command, part of the FMU interface) is checked but not needed: the
+        exact inversion uses the measurements only, so y is the same whichever u the master
+        paired with the interval (Gauss-Seidel or Jacobi).
+        """
+        as_step(t, h)
+        x = float(as_vector("x", x, 1)[0])
+        as_vector("u", u, self.m)
+        Ad, Bd = self._zoh(h)
+        self.y = np.array([(x - Ad * self.x_prev) / Bd[0]])
+        self.x_prev = x
+        return self.outputs
+
+
+class SquareWave:
+    """The reference r(t): +amplitude over the first half of each period, -amplitude after.
+
+    *Assumption* (SPEC 4.1): the paper does not print its reference; a square wave both tracks
+    set-points and excites the estimator. ``amplitude = 0`` gives r = 0.
+
+    Examples
+    --------
+    >>> r = SquareWave(2.0, 40.0)
+    >>> r(0.0), r(25.0), r(40.0)
+    (2.0, -2.0, 2.0)
+    """
+
+    def __init__(self, amplitude: float = 2.0, period: float = 40.0):
+        self.amplitude = float(as_vector("amplitude", amplitude, 1)[0])
+        self.period = as_positive("period", period)
+
+    def __call__(self, t: float) -> float:
+        phase = (t % self.period) / self.period
+        return self.amplitude if phase < 0.5 else -self.amplitude
+
+
+class ScalarController:
+    """v = K (x - r) - A r: state feedback K = -2.2 plus the feed-forward that holds x = r.
+
+    With the force achieved (B W u = v), dx/dt = (A + K)(x - r): the closed-loop pole is
+    A + K = -1. The output at t + h uses the measurement read at t and the reference at t + h.
+
+    Parameters
+    ----------
+    gain : float
+        K (-2.2 in the paper).
+    A : float
+        Nominal plant coefficient for the feed-forward.
+    reference : callable, optional
+        r(t); default :class:`SquareWave` ().
+
+    Examples
+    --------
+    >>> ScalarController(reference=SquareWave(0.0)).step(0.0, 0.1, 1.0).v
+    array([-2.2])
+    """
+
+    def __init__(self, gain: float = -2.2, A: float = 1.2, reference=None):
+        self.gain = float(as_vector("gain", gain, 1)[0])
+        self.A = float(as_vector("A", A, 1)[0])
+        self.reference = SquareWave() if reference is None else reference
+        if not callable(self.reference):
+            raise ValueError("reference must be callable r(t)")
+        self.v = np.zeros(1)
+
+    @property
+    def outputs(self) -> ControllerOutputs:
+        """Current output v (zero before the first step)."""
+        return ControllerOutputs(self.v.copy())
+
+    def step(self, t: float, h: float, x: float) -> ControllerOutputs:
+        """Read x at t; return v for t + h."""
+        t, h = as_step(t, h)
+        x = float(as_vector("x", x, 1)[0])
+        r = self.reference(t + h)
+        self.v = np.array([self.gain * (x - r) - self.A * r])
+        return self.outputs
