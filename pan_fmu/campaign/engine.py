@@ -1,0 +1,111 @@
+"""Running a campaign's runs on Dask, writing each row as it finishes.
+
+The engine knows nothing of scenarios: it sends each pending :class:`RunSpec` with the run
+function to the cluster, appends each finished row to the :class:`SummaryStore`, and shows a
+progress bar with the runs done, the runs failed and the estimated time left. The run function is
+scattered to every worker once (with whatever it carries, e.g. the FMUs as bytes); nothing is
+passed through the file system, so workers may be on other machines.
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+import uuid
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from typing import Any
+
+from tqdm import tqdm
+
+from pan_fmu.campaign.sampling import RunSpec
+from pan_fmu.campaign.store import SummaryStore
+from pan_fmu.campaign.task import RunFunction, error_text, execute
+
+#: environment of local workers: one BLAS thread each, the cluster gives the parallelism
+WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+@contextmanager
+def dask_client(workers: int = 2, scheduler: str | None = None) -> Iterator[Any]:
+    """Yield a :class:`distributed.Client`: to ``scheduler``, or to a new ``LocalCluster``.
+
+    Parameters
+    ----------
+    workers : int
+        Worker processes of the local cluster (one thread each); ignored with ``scheduler``.
+    scheduler : str, optional
+        Address of an existing scheduler, e.g. ``tcp://10.0.0.5:8786``.
+
+    Raises
+    ------
+    ValueError
+        If ``workers`` < 1.
+    """
+    from distributed import Client, LocalCluster
+
+    if scheduler is not None:
+        with Client(scheduler) as client:
+            yield client
+        return
+    if workers < 1:
+        raise ValueError(f"workers: must be >= 1, got {workers}")
+    with (LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                       dashboard_address=None, silence_logs=logging.ERROR,
+                       env=WORKER_ENV) as cluster,
+          Client(cluster) as client):
+        yield client
+
+
+def _lost_row(spec: RunSpec, exc: BaseException) -> dict[str, Any]:
+    """The row of a run whose task never returned (its worker died, it was cancelled...)."""
+    return {**spec.parameters(), "status": "failed", "error": error_text(exc), "wall_s": ""}
+
+
+def run_pending(client: Any, specs: Sequence[RunSpec], run: RunFunction, store: SummaryStore,
+                progress: bool = True) -> int:
+    """Run every spec not yet in ``store`` on ``client``'s cluster; return how many failed.
+
+    Parameters
+    ----------
+    client : distributed.Client
+    specs : sequence of RunSpec
+        The whole campaign; those already in ``store`` are skipped.
+    run : callable
+        The run function (picklable), sent once to every worker.
+    store : SummaryStore
+        Receives one row per run, in order of completion.
+    progress : bool
+        Show the progress bar on stderr.
+
+    Returns
+    -------
+    int
+        Runs of this call whose status is not ``ok``.
+    """
+    from distributed import as_completed
+
+    pending = [s for s in specs if s.run_id not in store.done]
+    failed_before = sum(r["status"] != "ok" for r in store.done.values())
+    bar = tqdm(total=len(specs), initial=len(specs) - len(pending), unit="run",
+               desc="campaign", file=sys.stderr, disable=not progress, dynamic_ncols=True)
+    bar.set_postfix(failed=failed_before)
+    failed = 0
+    if pending:
+        run_future = client.scatter(run, broadcast=True, hash=False)
+        batch = uuid.uuid4().hex[:8]  # keys unique on a scheduler shared by several campaigns
+        futures = client.map(execute, pending, run=run_future, pure=False,
+                             key=[f"pan-fmu-run-{s.run_id}-{batch}" for s in pending])
+        spec_of = dict(zip(futures, pending, strict=True))
+        for future in as_completed(futures):
+            try:
+                row = future.result()
+            except Exception as exc:  # noqa: BLE001 - a lost task is recorded as failed
+                row = _lost_row(spec_of[future], exc)
+            future.release()
+            store.append(row)
+            failed += row["status"] != "ok"
+            bar.update(1)
+            bar.set_postfix(failed=failed_before + failed)
+    bar.close()
+    return failed

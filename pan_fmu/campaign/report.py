@@ -1,0 +1,165 @@
+"""The campaign's summary report: distributions per allocator, a figure, the worst cases.
+
+Everything here is computed from the rows of ``summary.csv`` sorted by ``run_id``, so a campaign
+that was interrupted and resumed reports exactly what a campaign run straight through reports.
+"""
+
+from __future__ import annotations
+
+import shlex
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+REPORT = "report.md"
+FIGURE = "distributions.png"
+QUANTILES = (0.5, 0.9)
+
+
+@dataclass(frozen=True)
+class Headline:
+    """A metric of the report: its ``summary.csv`` column, its label, and its unit."""
+
+    column: str
+    label: str
+    unit: str
+
+
+def _values(rows: Sequence[dict[str, str]], allocator: str, column: str) -> np.ndarray:
+    vals = [float(r[column]) for r in rows
+            if r["allocator"] == allocator and r["status"] == "ok" and r.get(column, "") != ""]
+    return np.array(vals, dtype=float)
+
+
+def allocators_of(rows: Sequence[dict[str, str]]) -> list[str]:
+    """Allocators in order of first appearance."""
+    return list(dict.fromkeys(r["allocator"] for r in rows))
+
+
+def distribution_table(rows: Sequence[dict[str, str]], headlines: Sequence[Headline]) -> str:
+    """Markdown table: per allocator and metric, runs, median, p90 and max over the ok runs.
+
+    Examples
+    --------
+    >>> rows = [{"allocator": "pan", "status": "ok", "iae": "1.0"},
+    ...         {"allocator": "pan", "status": "failed", "iae": ""}]
+    >>> print(distribution_table(rows, [Headline("iae", "IAE", "m s")]))
+    | allocator | runs | failed | IAE [m s] median | p90 | max |
+    | --- | ---: | ---: | ---: | ---: | ---: |
+    | pan | 2 | 1 | 1 | 1 | 1 |
+    """
+    head = ["allocator", "runs", "failed"]
+    for h in headlines:
+        head += [f"{h.label} [{h.unit}] median", "p90", "max"]
+    lines = ["| " + " | ".join(head) + " |", "| --- |" + " ---: |" * (len(head) - 1)]
+    for alloc in allocators_of(rows):
+        mine = [r for r in rows if r["allocator"] == alloc]
+        cells = [alloc, str(len(mine)), str(sum(r["status"] != "ok" for r in mine))]
+        for h in headlines:
+            v = _values(rows, alloc, h.column)
+            stats = (*np.quantile(v, QUANTILES), v.max()) if v.size else (np.nan,) * 3
+            cells += [f"{s:.4g}" for s in stats]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def reproduce_command(row: dict[str, str], stop_time: float, algorithm: str, adaptive: bool,
+                      excitation: float | None) -> str:
+    """The ``pan-fmu run`` command line that repeats one run of the campaign.
+
+    Examples
+    --------
+    >>> row = {"run_id": "00003-pan", "scenario": "vessel", "allocator": "pan", "seed": "7",
+    ...        "faults": "2:loss:0@61.3", "reference": ""}
+    >>> reproduce_command(row, 557.0, "gauss-seidel", True, None)
+    'pan-fmu run vessel --allocator pan --seed 7 --stop-time 557 --algorithm gauss-seidel \
+--fault 2:loss:0@61.3 --out out/00003-pan'
+    """
+    args = ["pan-fmu", "run", row["scenario"], "--allocator", row["allocator"],
+            "--seed", row["seed"], "--stop-time", f"{stop_time:g}", "--algorithm", algorithm]
+    if not adaptive:
+        args.append("--no-adapt")
+    if excitation is not None:
+        args += ["--excitation", f"{excitation:g}"]
+    for token in row["faults"].split():
+        args += ["--fault", token]
+    for token in row["reference"].split():
+        args += ["--reference", token]
+    args += ["--out", f"out/{row['run_id']}"]
+    return shlex.join(args)
+
+
+def worst_cases(rows: Sequence[dict[str, str]], headline: Headline,
+                count: int = 3) -> list[dict[str, str]]:
+    """The ``count`` ok runs with the largest value of ``headline``, worst first."""
+    ok = [r for r in rows if r["status"] == "ok" and r.get(headline.column, "") != ""]
+    return sorted(ok, key=lambda r: (-float(r[headline.column]), r["run_id"]))[:count]
+
+
+def plot_distributions(rows: Sequence[dict[str, str]], headlines: Sequence[Headline],
+                       path: str | Path) -> Path:
+    """Box plots of each headline metric per allocator, saved as a PNG; return its path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    allocs = allocators_of(rows)
+    fig, axes = plt.subplots(1, len(headlines), figsize=(3.6 * len(headlines), 3.4),
+                             squeeze=False)
+    for ax, h in zip(axes[0], headlines, strict=True):
+        data = [_values(rows, a, h.column) for a in allocs]
+        ax.boxplot([d if d.size else [np.nan] for d in data], tick_labels=allocs)
+        ax.set_title(h.label, fontsize=10)
+        ax.set_ylabel(h.unit)
+        ax.grid(True, alpha=0.3)
+    fig.suptitle(f"{len(rows)} runs")
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def write_report(rows: Sequence[dict[str, str]], headlines: Sequence[Headline], out_dir: Path,
+                 title: str, rerun: dict[str, object]) -> Path:
+    """Write ``report.md`` and the figure into ``out_dir``; return the report's path.
+
+    Parameters
+    ----------
+    rows : sequence of dict
+        The rows of ``summary.csv``, sorted by ``run_id``.
+    headlines : sequence of Headline
+        The metrics to report.
+    out_dir : Path
+    title : str
+        First line of the report.
+    rerun : dict
+        ``stop_time``, ``algorithm``, ``adaptive``, ``excitation`` of the campaign, for the
+        reproducing command lines.
+
+    Returns
+    -------
+    Path
+    """
+    plot_distributions(rows, headlines, out_dir / FIGURE)
+    failed = [r for r in rows if r["status"] != "ok"]
+    parts = [f"# {title}", "",
+             f"{len(rows)} runs, {len(rows) - len(failed)} ok, {len(failed)} failed "
+             "(each over the ok runs of that allocator).", "",
+             distribution_table(rows, headlines), "", f"![distributions]({FIGURE})", "",
+             "## Worst cases", ""]
+    for h in headlines:
+        parts.append(f"### {h.label}")
+        parts += [f"- `{r['run_id']}`: {float(r[h.column]):.4g} {h.unit}, faults "
+                  f"`{r['faults'] or 'none'}`\n  `{reproduce_command(r, **rerun)}`"
+                  for r in worst_cases(rows, h)]
+        parts.append("")
+    parts += ["## Failed runs", ""]
+    parts += [f"- `{r['run_id']}` ({r['status']}): {r['error']}\n  "
+              f"`{reproduce_command(r, **rerun)}`" for r in failed] or ["none"]
+    path = out_dir / REPORT
+    path.write_text("\n".join(parts) + "\n", encoding="utf-8")
+    return path
