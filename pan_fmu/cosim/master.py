@@ -1,0 +1,381 @@
+"""The fixed-step master algorithm: Jacobi and Gauss-Seidel sweeps over FMPy's ``FMU2Slave``.
+
+README "Timing convention" is binding. Before the first step every FMU is initialised and its
+outputs (start values) are exchanged once, as libcosim does. Communication point ``k`` is
+``t_k = t_0 + k h`` (integer step counting, no drift of ``t``); the result holds ``k = 0..N``.
+
+* Jacobi (libcosim's fixed-step algorithm): every FMU is stepped over ``[t_k, t_k + h]`` with
+  the outputs of the last exchange; then all outputs are exchanged.
+* Gauss-Seidel: the FMUs are stepped one after another in the order of
+  :func:`~pan_fmu.cosim.schedule.gauss_seidel_order`, each with the outputs its predecessors
+  have just produced.
+
+Per FMU and step there is one vectorised ``fmi2SetReal`` (connected inputs) and one
+``fmi2GetReal`` (connected and recorded real outputs), on buffers allocated once. An FMU call
+that fails stops the run with a :class:`CosimError` naming the FMU, the call and the time; it
+carries the rows recorded so far in ``.result``.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import shutil
+import tempfile
+from collections import deque
+from collections.abc import Sequence
+from contextlib import ExitStack
+from pathlib import Path
+
+import numpy as np
+from fmpy import read_model_description
+from fmpy.fmi1 import calloc, free
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+    fmi2True,
+)
+from fmpy.logging import addLoggerProxy
+
+from pan_fmu.cosim import archive
+from pan_fmu.cosim.recorder import Recorder
+from pan_fmu.cosim.schedule import Dependencies, gauss_seidel_order
+from pan_fmu.cosim.system import Component, System, read_ssp
+
+ALGORITHMS = ("jacobi", "gauss-seidel")
+_LOG_LINES = 5
+
+
+class CosimError(RuntimeError):
+    """An FMU failed during a co-simulation.
+
+    Attributes
+    ----------
+    component : str
+        Instance name of the FMU.
+    call : str
+        The FMI function that failed.
+    time : float
+        Communication point at which it failed (s).
+    result : numpy.ndarray
+        The rows recorded until then, in FMPy's result format.
+    """
+
+    def __init__(self, component: str, call: str, time: float, detail: str,
+                 result: np.ndarray):
+        self.component, self.call, self.time, self.result = component, call, time, result
+        super().__init__(f"FMU {component!r}: {call} failed at t = {time:.12g} s: {detail}")
+
+
+class _Slave:
+    """One instantiated FMU with its value references and preallocated buffers."""
+
+    def __init__(self, component: Component, start_time: float, stack: ExitStack):
+        self.name = component.name
+        self.messages: deque[str] = deque(maxlen=_LOG_LINES)
+        description = read_model_description(str(component.source), validate=False)
+        if description.coSimulation is None:
+            raise ValueError(f"component {self.name!r}: {component.source} is no co-simulation FMU")
+        self.variables = {v.name: v for v in description.modelVariables}
+        self.dependencies: Dependencies = {
+            u.variable.name: None if u.dependencies is None
+            else frozenset(d.name for d in u.dependencies)
+            for u in description.outputs
+        }
+        folder = Path(tempfile.mkdtemp(prefix=f"pan_fmu_{self.name}_"))
+        stack.callback(shutil.rmtree, folder, ignore_errors=True)
+        archive.extract(component.source, folder)
+        self.fmu = FMU2Slave(guid=description.guid, unzipDirectory=str(folder),
+                             modelIdentifier=description.coSimulation.modelIdentifier,
+                             instanceName=self.name)
+        self._callbacks = self._make_callbacks()
+        self.call = "fmi2Instantiate"
+        self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
+        stack.callback(self._free)
+        self.call = "fmi2SetupExperiment"
+        self.fmu.setupExperiment(startTime=start_time)
+        self._set_parameters(component)
+        self.call = "fmi2EnterInitializationMode"
+        self.fmu.enterInitializationMode()
+        self.call = "fmi2ExitInitializationMode"
+        self.fmu.exitInitializationMode()
+        self.initialised = True
+
+    def _make_callbacks(self) -> fmi2CallbackFunctions:
+        def logger(component, instance, status, category, message):
+            self.messages.append(message.decode("utf-8", "replace"))
+
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(ctypes.byref(callbacks))
+        return callbacks
+
+    def _set_parameters(self, component: Component) -> None:
+        setters = {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger,
+                   "Enumeration": self.fmu.setInteger, "Boolean": self.fmu.setBoolean,
+                   "String": self.fmu.setString}
+        for name, value in component.parameters.items():
+            variable = self.variable(name, "parameters")
+            self.call = f"fmi2Set{variable.type} of {name!r}"
+            if variable.type == "String":
+                value = str(value).encode("utf-8") if isinstance(value, str) else value
+            setters[variable.type]([variable.valueReference], [value])
+
+    def _free(self) -> None:
+        if getattr(self, "initialised", False):
+            self.fmu.terminate()
+        self.fmu.freeInstance()
+
+    def variable(self, name: str, role: str):
+        """The model variable ``name``; ``ValueError`` naming ``role`` if there is none."""
+        if name not in self.variables:
+            raise ValueError(f"{role}: component {self.name!r} has no variable {name!r}")
+        return self.variables[name]
+
+    def bind(self, inputs: Sequence[str], input_sources: np.ndarray, reals: Sequence[str],
+             real_slots: slice, discretes: Sequence[str], discrete_slots: slice) -> None:
+        """Allocate the buffers of the per-step calls (see :func:`_Bus`)."""
+        self.in_vr, self.in_buf, self.in_values = _buffers(self, inputs, ctypes.c_double)
+        self.in_sources = input_sources
+        self.out_vr, self.out_buf, self.out_values = _buffers(self, reals, ctypes.c_double)
+        self.real_slots = real_slots
+        integers = [n for n in discretes if self.variables[n].type != "Boolean"]
+        booleans = [n for n in discretes if self.variables[n].type == "Boolean"]
+        self.int_vr, self.int_buf, self.int_values = _buffers(self, integers, ctypes.c_int)
+        self.bool_vr, self.bool_buf, self.bool_values = _buffers(self, booleans, ctypes.c_int)
+        self.discrete_slots = discrete_slots
+
+    def set_inputs(self, bus: np.ndarray) -> None:
+        if len(self.in_sources):
+            np.take(bus, self.in_sources, out=self.in_values)
+            self.call = "fmi2SetReal"
+            self.fmu.fmi2SetReal(self.fmu.component, self.in_vr, len(self.in_sources),
+                                 self.in_buf)
+
+    def step(self, time: float, step_size: float) -> None:
+        self.call = "fmi2DoStep"
+        self.fmu.fmi2DoStep(self.fmu.component, time, step_size, fmi2True)
+
+    def get_outputs(self, bus: np.ndarray, discrete_bus: np.ndarray) -> None:
+        if len(self.out_values):
+            self.call = "fmi2GetReal"
+            self.fmu.fmi2GetReal(self.fmu.component, self.out_vr, len(self.out_values),
+                                 self.out_buf)
+            bus[self.real_slots] = self.out_values
+        if len(self.int_values):
+            self.call = "fmi2GetInteger"
+            self.fmu.fmi2GetInteger(self.fmu.component, self.int_vr, len(self.int_values),
+                                    self.int_buf)
+        if len(self.bool_values):
+            self.call = "fmi2GetBoolean"
+            self.fmu.fmi2GetBoolean(self.fmu.component, self.bool_vr, len(self.bool_values),
+                                    self.bool_buf)
+        if len(self.int_values) or len(self.bool_values):
+            discrete_bus[self.discrete_slots] = np.concatenate(
+                (self.int_values, self.bool_values))
+
+
+def _buffers(slave: _Slave, names: Sequence[str], ctype):
+    """Value references, a C buffer and a NumPy view on it, for the variables ``names``."""
+    refs = (ctypes.c_uint * len(names))(*(slave.variables[n].valueReference for n in names))
+    buffer = (ctype * len(names))()
+    view = np.ctypeslib.as_array(buffer) if names else np.empty(0)
+    return refs, buffer, view
+
+
+class _Bus:
+    """Where each real output lives in the exchange vector, and what each input reads."""
+
+    def __init__(self, system: System, slaves: dict[str, _Slave], record: Sequence[str] | None):
+        reals: dict[str, list[str]] = {name: [] for name in slaves}
+        discretes: dict[str, list[str]] = {name: [] for name in slaves}
+        for c in system.connections:
+            _check_connection(c, slaves)
+            _add_once(reals[c.start_component], c.start_variable)
+        for field in _recorded(slaves, record):
+            component, variable = field.split(".", 1)
+            kind = slaves[component].variables[variable].type
+            target = reals if kind == "Real" else discretes
+            _add_once(target[component], variable)
+        self.real_names = [f"{n}.{v}" for n in slaves for v in reals[n]]
+        slot = {name: j for j, name in enumerate(self.real_names)}
+        self.discrete_names: list[tuple[str, str]] = []
+        for name, slave in slaves.items():
+            first = slot[f"{name}.{reals[name][0]}"] if reals[name] else 0
+            ordered = sorted(discretes[name], key=lambda v: slave.variables[v].type == "Boolean")
+            start = len(self.discrete_names)
+            self.discrete_names += [(f"{name}.{v}", slave.variables[v].type) for v in ordered]
+            inputs = [c for c in system.connections if c.end_component == name]
+            sources = np.array([slot[f"{c.start_component}.{c.start_variable}"] for c in inputs],
+                               dtype=np.intp)
+            slave.bind([c.end_variable for c in inputs], sources, reals[name],
+                       slice(first, first + len(reals[name])), ordered,
+                       slice(start, len(self.discrete_names)))
+        self.values = np.zeros(len(self.real_names))
+        self.discrete = np.zeros(len(self.discrete_names), dtype=np.int32)
+
+
+def _add_once(names: list[str], name: str) -> None:
+    if name not in names:
+        names.append(name)
+
+
+def _check_connection(connection, slaves: dict[str, _Slave]) -> None:
+    start = slaves[connection.start_component].variable(connection.start_variable,
+                                                        f"connection '{connection}'")
+    end = slaves[connection.end_component].variable(connection.end_variable,
+                                                    f"connection '{connection}'")
+    if start.causality != "output" or end.causality != "input":
+        raise ValueError(
+            f"connection '{connection}' must go from an output to an input, not from "
+            f"{start.causality} to {end.causality}"
+        )
+    if start.type != "Real" or end.type != "Real":
+        raise ValueError(f"connection '{connection}': only Real connections are supported")
+
+
+def _recorded(slaves: dict[str, _Slave], record: Sequence[str] | None) -> list[str]:
+    """Field names to record: ``record`` checked, or every output of every FMU."""
+    if record is None:
+        return [f"{name}.{v.name}" for name, slave in slaves.items()
+                for v in slave.variables.values()
+                if v.causality == "output" and v.type in ("Real", "Integer", "Boolean")]
+    for field in record:
+        component, _, variable = field.partition(".")
+        if component not in slaves:
+            raise ValueError(f"record: {field!r} names no component of the system")
+        kind = slaves[component].variable(variable, "record").type
+        if kind not in ("Real", "Integer", "Enumeration", "Boolean"):
+            raise ValueError(f"record: {field!r} is a {kind}, which cannot be recorded")
+    return list(record)
+
+
+def simulate(system: System | str | Path, stop_time: float | None = None,
+             step_size: float | None = None, algorithm: str = "jacobi",
+             record: Sequence[str] | None = None) -> np.ndarray:
+    """Co-simulate a system of FMUs with a fixed communication step.
+
+    Parameters
+    ----------
+    system : System, str or Path
+        A :class:`System`, or the path of an ``.ssp`` archive (read with FMPy's SSP reader;
+        see :func:`~pan_fmu.cosim.system.read_ssp`).
+    stop_time : float, optional
+        End of the run (s); default: the system's default experiment.
+    step_size : float, optional
+        Communication step (s); default: the system's (SSD: ``osp:FixedStepAlgorithm``).
+        ``stop_time - start_time`` must be a whole number of steps.
+    algorithm : {"jacobi", "gauss-seidel"}
+        Jacobi (libcosim's fixed-step algorithm) or a Gauss-Seidel sweep ordered from the
+        connection graph (an algebraic loop raises
+        :class:`~pan_fmu.cosim.schedule.AlgebraicLoopError`, naming it).
+    record : sequence of str, optional
+        Variables to record, as ``"component.variable"``; default: every output.
+
+    Returns
+    -------
+    numpy.ndarray
+        FMPy's result format: a structured array, field ``time`` then ``component.variable``
+        fields, one row per communication point ``t_0, t_0 + h, ..., stop_time``.
+
+    Raises
+    ------
+    ValueError
+        For a bad argument, an unreadable or malicious archive, a missing FMU, a connection or
+        parameter that names an unknown variable.
+    CosimError
+        If an FMU call fails; ``.result`` holds the rows recorded until then.
+
+    Examples
+    --------
+    >>> from pan_fmu.cosim import simulate
+    >>> result = simulate("build/scalar.ssp", algorithm="gauss-seidel")   # doctest: +SKIP
+    >>> result["plant.x"][-1]                                              # doctest: +SKIP
+    """
+    if algorithm not in ALGORITHMS:
+        raise ValueError(f"algorithm must be one of {ALGORITHMS}, not {algorithm!r}")
+    if isinstance(system, System):
+        return _run(system, stop_time, step_size, algorithm, record)
+    with archive.unpacked(system, prefix="pan_fmu_ssp_") as folder:
+        return _run(read_ssp(system, folder), stop_time, step_size, algorithm, record)
+
+
+def _steps(system: System, stop_time: float | None, step_size: float | None) -> tuple[float, int]:
+    stop = system.stop_time if stop_time is None else stop_time
+    h = system.step_size if step_size is None else step_size
+    if h is None or not (math.isfinite(h) and h > 0):
+        raise ValueError(f"step_size must be a positive finite number (s), not {h!r}")
+    if stop is None or not (math.isfinite(stop) and stop > system.start_time):
+        raise ValueError(f"stop_time must be finite and after {system.start_time}, not {stop!r}")
+    count = round((stop - system.start_time) / h)
+    if count < 1 or not math.isclose(count * h, stop - system.start_time, rel_tol=1e-9):
+        raise ValueError(
+            f"stop_time - start_time = {stop - system.start_time} s is not a whole number of "
+            f"steps of step_size = {h} s"
+        )
+    return h, count
+
+
+def _run(system: System, stop_time, step_size, algorithm, record) -> np.ndarray:
+    h, count = _steps(system, stop_time, step_size)
+    t0 = system.start_time
+    with ExitStack() as stack:
+        slaves: dict[str, _Slave] = {}
+        for component in system.components:
+            slaves[component.name] = _open(component, t0, stack)
+        bus = _Bus(system, slaves, record)
+        if algorithm == "jacobi":
+            order = list(slaves.values())
+        else:
+            names = gauss_seidel_order(list(slaves), system.connections,
+                                       {n: s.dependencies for n, s in slaves.items()})
+            order = [slaves[n] for n in names]
+        recorder = Recorder(count + 1, bus.real_names, bus.discrete_names)
+        slave, time = order[0], t0
+        try:
+            for slave in order:
+                slave.get_outputs(bus.values, bus.discrete)
+            recorder.record(t0, bus.values, bus.discrete)
+            for k in range(count):
+                time = t0 + k * h
+                if algorithm == "jacobi":
+                    for slave in order:
+                        slave.set_inputs(bus.values)
+                        slave.step(time, h)
+                    for slave in order:
+                        slave.get_outputs(bus.values, bus.discrete)
+                else:
+                    for slave in order:
+                        slave.set_inputs(bus.values)
+                        slave.step(time, h)
+                        slave.get_outputs(bus.values, bus.discrete)
+                recorder.record(t0 + (k + 1) * h, bus.values, bus.discrete)
+        except Exception as error:
+            raise _failure(slave, time, error, recorder.result()) from error
+        return recorder.result()
+
+
+def _open(component: Component, start_time: float, stack: ExitStack) -> _Slave:
+    """Instantiate and initialise one FMU; a failing FMI call names it at ``start_time``."""
+    slave = None
+    try:
+        slave = _Slave(component, start_time, stack)
+    except ValueError:
+        raise
+    except Exception as error:
+        call = getattr(error, "function", None) or "instantiation"
+        raise CosimError(component.name, call, start_time, str(error),
+                         np.empty(0, dtype=[("time", np.float64)])) from error
+    return slave
+
+
+def _failure(slave: _Slave, time: float, error: Exception, result: np.ndarray) -> CosimError:
+    detail = str(error)
+    if slave.messages:
+        detail += "; FMU log: " + " | ".join(slave.messages)
+    return CosimError(slave.name, getattr(error, "function", slave.call), time, detail, result)

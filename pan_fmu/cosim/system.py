@@ -1,0 +1,225 @@
+"""The structure of a co-simulated system, built in Python or resolved from an SSP archive.
+
+A :class:`System` names its components (each an FMU file and the parameter values to give it),
+the connections from outputs to inputs, and the default experiment. :func:`read_ssp` resolves
+it from an ``.ssp`` archive with FMPy's own reader (:func:`fmpy.ssp.ssd.read_ssd`); FMPy's
+``get_connections`` fails on an input left unconnected, so the connections are taken from the
+parsed ``System`` directly. FMPy's reader drops ``DefaultExperiment``; its two times and the
+OSP step size annotation (``osp:FixedStepAlgorithm baseStepSize``, the one libcosim reads) are
+read here from the same document with FMPy's namespace table.
+"""
+
+from __future__ import annotations
+
+import zipfile
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from fmpy.ssp.ssd import Component as SsdComponent
+from fmpy.ssp.ssd import ns as SSP_NAMESPACES
+from fmpy.ssp.ssd import read_ssd
+from lxml import etree
+
+#: namespace of the OSP annotations libcosim reads (step size of its fixed-step algorithm)
+OSP_NAMESPACE = "http://opensimulationplatform.com/SSP/OSPAnnotations"
+OSP_ANNOTATION = "com.opensimulationplatform"
+
+ParameterValue = float | int | bool | str
+
+
+@dataclass(frozen=True)
+class Component:
+    """One FMU of the system.
+
+    Parameters
+    ----------
+    name : str
+        Instance name, unique in the system (``plant``, ``allocator``...).
+    source : Path
+        The ``.fmu`` file.
+    parameters : mapping of str to float, int, bool or str
+        Start values given to the FMU before initialisation, by variable name.
+    """
+
+    name: str
+    source: Path
+    parameters: Mapping[str, ParameterValue] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Connection:
+    """A link from ``start_component.start_variable`` (output) to ``end_component.end_variable``.
+
+    Parameters
+    ----------
+    start_component, start_variable : str
+        The output that provides the value.
+    end_component, end_variable : str
+        The input that receives it.
+    """
+
+    start_component: str
+    start_variable: str
+    end_component: str
+    end_variable: str
+
+    def __str__(self) -> str:
+        return (
+            f"{self.start_component}.{self.start_variable} -> "
+            f"{self.end_component}.{self.end_variable}"
+        )
+
+
+@dataclass(frozen=True)
+class System:
+    """A system of FMUs with its default experiment.
+
+    Parameters
+    ----------
+    name : str
+        Name of the system.
+    components : tuple of Component
+        The FMUs, in the order used to break ties when ordering a Gauss-Seidel sweep.
+    connections : tuple of Connection
+        Output-to-input links; an input may be left unconnected, never connected twice.
+    start_time, stop_time, step_size : float or None
+        The default experiment (s); ``None`` when not given.
+
+    Examples
+    --------
+    >>> system = System("demo", (Component("a", Path("a.fmu")), Component("b", Path("b.fmu"))),
+    ...                 (Connection("a", "y", "b", "u"),), stop_time=1.0, step_size=0.1)
+    >>> [str(c) for c in system.connections]
+    ['a.y -> b.u']
+    """
+
+    name: str
+    components: tuple[Component, ...]
+    connections: tuple[Connection, ...] = ()
+    start_time: float = 0.0
+    stop_time: float | None = None
+    step_size: float | None = None
+
+    def __post_init__(self) -> None:
+        names = [c.name for c in self.components]
+        duplicated = sorted({n for n in names if names.count(n) > 1})
+        if duplicated:
+            raise ValueError(f"components: duplicated component name(s) {duplicated}")
+        targets = [(c.end_component, c.end_variable) for c in self.connections]
+        for connection in self.connections:
+            for end in (connection.start_component, connection.end_component):
+                if end not in names:
+                    raise ValueError(
+                        f"connections: '{connection}' names the unknown component {end!r}"
+                    )
+            if targets.count((connection.end_component, connection.end_variable)) > 1:
+                raise ValueError(f"connections: input of '{connection}' is connected twice")
+
+    def component(self, name: str) -> Component:
+        """Return the component called ``name`` (``KeyError`` naming it if there is none)."""
+        for component in self.components:
+            if component.name == name:
+                return component
+        raise KeyError(f"no component named {name!r} in system {self.name!r}")
+
+
+def read_ssp(ssp: str | Path, folder: str | Path) -> System:
+    """Resolve the system of an SSP archive whose members are extracted in ``folder``.
+
+    Parameters
+    ----------
+    ssp : str or Path
+        The ``.ssp`` archive (read by :func:`fmpy.ssp.ssd.read_ssd`).
+    folder : str or Path
+        Where the archive is extracted (see :func:`pan_fmu.cosim.archive.unpacked`): the
+        components' sources are resolved relative to it.
+
+    Returns
+    -------
+    System
+        Components with their inline parameter values, connections, default experiment.
+
+    Raises
+    ------
+    ValueError
+        If the SSD is invalid, names a component's source outside the archive or a missing
+        one, or a connection names an unknown component or connector.
+    """
+    try:
+        ssd = read_ssd(str(ssp))
+    except (KeyError, OSError, zipfile.BadZipFile, etree.XMLSyntaxError) as error:
+        raise ValueError(f"ssp {str(ssp)!r}: cannot read SystemStructure.ssd ({error})") from error
+    except Exception as error:  # FMPy raises a bare Exception when validation fails
+        raise ValueError(f"ssp {str(ssp)!r}: {error}") from error
+    folder = Path(folder).resolve()
+    elements = [e for e in ssd.system.elements if isinstance(e, SsdComponent)]
+    components = tuple(_component(e, folder, ssp) for e in elements)
+    connectors = {(e.name, c.name) for e in elements for c in e.connectors}
+    connections = tuple(_connection(c, connectors, ssp) for c in ssd.system.connections)
+    start, stop, step = _default_experiment(ssp)
+    return System(ssd.name or ssd.system.name, components, connections, start, stop, step)
+
+
+def _component(element: SsdComponent, folder: Path, ssp: str | Path) -> Component:
+    source = (folder / (element.source or "")).resolve()
+    if not source.is_relative_to(folder):
+        raise ValueError(f"ssp {str(ssp)!r}: component {element.name!r} has a source outside it")
+    if not source.is_file():
+        raise ValueError(
+            f"ssp {str(ssp)!r}: component {element.name!r} has the missing source "
+            f"{element.source!r}"
+        )
+    parameters = {
+        p.name: _parameter_value(p.type, p.value)
+        for binding in element.parameterBindings
+        for parameter_set in binding.parameterValues
+        for p in parameter_set.parameters
+    }
+    return Component(element.name, source, parameters)
+
+
+def _connection(connection, connectors: set[tuple[str, str]], ssp: str | Path) -> Connection:
+    result = Connection(
+        connection.startElement,
+        connection.startConnector,
+        connection.endElement,
+        connection.endConnector,
+    )
+    for end in ((result.start_component, result.start_variable),
+                (result.end_component, result.end_variable)):
+        if end not in connectors:
+            raise ValueError(
+                f"ssp {str(ssp)!r}: connection '{result}' names {'.'.join(map(str, end))!r}, "
+                "which is no connector of the system"
+            )
+    return result
+
+
+def _parameter_value(kind: str, text: str) -> ParameterValue:
+    """Convert an SSV literal to the Python value of its type."""
+    if kind == "Real":
+        return float(text)
+    if kind in ("Integer", "Enumeration"):
+        return int(text)
+    if kind == "Boolean":
+        return text.strip().lower() in ("true", "1")
+    return text
+
+
+def _default_experiment(ssp: str | Path) -> tuple[float, float | None, float | None]:
+    """Start time, stop time and OSP base step size of the SSD (FMPy's reader drops them)."""
+    with zipfile.ZipFile(ssp) as zf, zf.open("SystemStructure.ssd") as xml:
+        root = etree.parse(xml).getroot()
+    namespaces = {**SSP_NAMESPACES, "osp": OSP_NAMESPACE}
+    experiment = root.find("ssd:DefaultExperiment", namespaces=namespaces)
+    if experiment is None:
+        return 0.0, None, None
+    start = float(experiment.get("startTime", 0.0))
+    stop = experiment.get("stopTime")
+    steps = experiment.xpath(
+        f"ssd:Annotations/ssc:Annotation[@type='{OSP_ANNOTATION}']"
+        "/osp:Algorithm/osp:FixedStepAlgorithm/@baseStepSize",
+        namespaces=namespaces,
+    )
+    return start, None if stop is None else float(stop), float(steps[0]) if steps else None

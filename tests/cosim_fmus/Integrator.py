@@ -1,0 +1,32 @@
+"""Test FMU: x(t + h) = x(t) + k h u(t), with x(0) = x0; fails on a step at t >= fail_time."""
+
+from pythonfmu import Fmi2Causality, Fmi2Variability, Real
+
+from _structure import DeclaredSlave
+
+
+class Integrator(DeclaredSlave):
+    """Explicit-Euler integrator, no direct feedthrough."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.u = 0.0
+        self.k = 1.0
+        self.x0 = 1.0
+        self.fail_time = 1.0e30
+        self.integral = 0.0
+        self.register_variable(Real("u", causality=Fmi2Causality.input))
+        self.register_variable(
+            Real("x", causality=Fmi2Causality.output, getter=lambda: self.x0 + self.integral)
+        )
+        for name in ("k", "x0", "fail_time"):
+            self.register_variable(
+                Real(name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.tunable)
+            )
+
+    def do_step(self, current_time, step_size):
+        if current_time >= self.fail_time:
+            self.log(f"refusing to step at t = {current_time}")
+            return False
+        self.integral += self.k * step_size * self.u
+        return True
