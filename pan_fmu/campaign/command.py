@@ -6,8 +6,15 @@ import argparse
 import sys
 from pathlib import Path
 
-from pan_fmu.campaign.config import ALGORITHMS, ALLOCATORS, RUNNERS, SCENARIOS, CampaignConfig
-from pan_fmu.campaign.config import default_config, load_config
+from pan_fmu.campaign.config import (
+    ALGORITHMS,
+    ALLOCATORS,
+    RUNNERS,
+    SCENARIOS,
+    CampaignConfig,
+    default_config,
+    load_config,
+)
 
 
 def _allocator_list(text: str) -> list[str]:
@@ -71,7 +78,8 @@ def config_from_args(args: argparse.Namespace) -> CampaignConfig:
         raise ValueError("give either a scenario (short form) or --config FILE, not both")
     if args.config is not None:
         return load_config(args.config, **overrides)
-    return default_config(args.scenario, **{**overrides, "runs": args.runs or 10})
+    runs = 10 if args.runs is None else args.runs
+    return default_config(args.scenario, **{**overrides, "runs": runs})
 
 
 def run_campaign(args: argparse.Namespace) -> int:

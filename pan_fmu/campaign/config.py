@@ -30,8 +30,10 @@ The schema (every key but ``campaign.scenario`` is optional)::
     [current]                               # vessel only
     seeds      = [0, 1000000]               # seed of the current noise, drawn per case
 
-    [reference]                             # scenario reference overrides, drawn per case
-    amplitude  = [0.5, 2.0]                 # e.g. the scalar square wave's amplitude
+    [reference]                             # reference overrides, drawn per case
+    amplitude  = [0.5, 2.0]                 # scalar: square wave amplitude; also "period" (s)
+    # vessel: "x", "y" (bis lengths), "psi" (rad): the set-points of (58), (x, 0, 0) from
+    # 5.57 s and (x, y, psi) from 278.5 s instead of (2, 0, 0) and (2, 2, pi)
 
 Every scalar in ``[faults]``, ``[current]`` and ``[reference]`` may be a fixed number or a
 ``[low, high]`` pair drawn uniformly (integers for ``count`` and ``seeds``).
@@ -53,6 +55,8 @@ SCENARIOS: dict[str, tuple[int, float, float]] = {
 ALLOCATORS = ("pan", "pinv", "rpi", "direct", "qp")
 ALGORITHMS = ("jacobi", "gauss-seidel")
 RUNNERS = ("cosim", "loop")
+#: reference parameters a campaign may draw, per scenario (see the module docstring)
+REFERENCE_KEYS = {"scalar": ("amplitude", "period"), "vessel": ("x", "y", "psi")}
 FAULT_KINDS = ("loss", "stuck")
 DEFAULT_ALLOCATORS = ("pan", "direct", "qp")  # the paper's three methods
 #: fault onset window as a fraction of the stop time when no ``faults.time`` is given
@@ -277,6 +281,7 @@ def parse_config(data: dict[str, Any]) -> CampaignConfig:
     current = _table(data, "current")
     _unknown_keys("current", current, {"seeds"})
     reference = _table(data, "reference")
+    _unknown_keys("reference", reference, set(REFERENCE_KEYS[scenario]))
     return CampaignConfig(
         scenario=scenario,
         runs=_positive_int("campaign.runs", camp.get("runs", 10)),
@@ -291,7 +296,8 @@ def parse_config(data: dict[str, Any]) -> CampaignConfig:
         runner=_choice("campaign.runner", camp.get("runner", "cosim"), RUNNERS),
         faults=_parse_faults(_table(data, "faults"), m, stop_time),
         current_seeds=_range("current.seeds", current.get("seeds", [0, 2**31 - 1]), 0, 2**32 - 1),
-        reference={k: _range(f"reference.{k}", v) for k, v in reference.items()},
+        reference={k: _range(f"reference.{k}", v, 1e-9 if k == "period" else -math.inf)
+                   for k, v in reference.items()},
     )
 
 

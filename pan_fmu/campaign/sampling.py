@@ -15,6 +15,10 @@ import numpy as np
 
 from pan_fmu.campaign.config import CampaignConfig
 
+#: decimals kept of drawn fault times (s) and severities
+TIME_DIGITS = 3
+VALUE_DIGITS = 4
+
 
 @dataclass(frozen=True)
 class Fault:
@@ -40,7 +44,7 @@ class Fault:
 
     def token(self) -> str:
         """Compact text form ``actuator:kind:value@time``, as in ``pan-fmu run --fault``."""
-        return f"{self.actuator}:{self.kind}:{self.value:.6g}@{self.time:.6g}"
+        return f"{self.actuator}:{self.kind}:{self.value:.12g}@{self.time:.12g}"
 
     @classmethod
     def from_token(cls, token: str) -> Fault:
@@ -102,7 +106,7 @@ class RunSpec:
         return {
             "run_id": self.run_id, "case": self.case, "allocator": self.allocator,
             "scenario": self.scenario, "faults": " ".join(f.token() for f in self.faults),
-            "seed": self.seed, "reference": " ".join(f"{k}={v:.6g}" for k, v in self.reference),
+            "seed": self.seed, "reference": " ".join(f"{k}={v:.12g}" for k, v in self.reference),
         }
 
 
@@ -116,7 +120,9 @@ def _draw_faults(config: CampaignConfig, rng: np.random.Generator) -> tuple[Faul
         kind = kinds[int(rng.choice(len(kinds), p=[dist.kinds[k] for k in kinds]))]
         sev = dist.effectiveness if kind == "loss" else dist.stuck_at
         value = sev.draw(rng) * (1.0 if kind == "loss" else config.umax)
-        faults.append(Fault(j, dist.time.draw(rng), kind, value))
+        # rounded so that the text form in summary.csv and `pan-fmu run --fault` is exact
+        faults.append(Fault(j, round(dist.time.draw(rng), TIME_DIGITS), kind,
+                            round(value, VALUE_DIGITS)))
     return tuple(faults)
 
 
@@ -136,7 +142,8 @@ def draw_case(config: CampaignConfig, case: int) -> list[RunSpec]:
     rng = np.random.default_rng([config.seed, case])
     faults = _draw_faults(config, rng)
     seed = config.current_seeds.draw_int(rng)
-    reference = tuple((k, r.draw(rng)) for k, r in sorted(config.reference.items()))
+    reference = tuple((k, round(r.draw(rng), VALUE_DIGITS))
+                      for k, r in sorted(config.reference.items()))
     return [RunSpec(run_id=f"{case:05d}-{alloc}", case=case, allocator=alloc,
                     scenario=config.scenario, stop_time=config.stop_time,
                     timeout=config.timeout, algorithm=config.algorithm,

@@ -1,0 +1,179 @@
+"""The run functions of a campaign: one :class:`RunSpec` to its metrics.
+
+A run is the scenario of :mod:`pan_fmu.scenarios` with the run's faults, current seed,
+reference, allocator and estimator switches (:func:`scenario_of`), simulated, then measured by
+:mod:`pan_fmu.metrics`. Two runners simulate it:
+
+* :class:`CosimRunner` (the default): one co-simulation of the scenario's SSP system (the FMUs
+  of ``build/``) under our master :func:`pan_fmu.cosim.simulate`, the run's settings given as FMU
+  parameters. The runner carries the ``.ssp`` archive as bytes; each worker process unpacks it
+  once into a private temporary folder (removed when the process exits), so workers share no
+  path and may be on other machines.
+* :class:`LoopRunner`: the in-process loop of the library (:func:`pan_fmu.loop.simulate_loop`),
+  no FMI: the reference the co-simulation reproduces, and a fallback.
+"""
+
+from __future__ import annotations
+
+import atexit
+import hashlib
+import shutil
+import tempfile
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pan_fmu.campaign.config import CampaignConfig
+from pan_fmu.campaign.report import Headline
+from pan_fmu.campaign.sampling import RunSpec
+from pan_fmu.faults import FaultEvent, FaultSchedule
+
+#: per worker process: sha256 of an .ssp archive -> its unpacked System
+_SYSTEMS: dict[str, Any] = {}
+
+
+def fault_schedule(spec: RunSpec, m: int) -> FaultSchedule:
+    """The :class:`~pan_fmu.faults.FaultSchedule` of the run's faults (1-based -> 0-based).
+
+    A loss sets the effectiveness w_j of (6); a stuck actuator keeps w_j = 1 and applies its
+    stuck value whatever it is commanded.
+
+    Examples
+    --------
+    >>> from pan_fmu.campaign.sampling import Fault
+    >>> spec = RunSpec("0-pan", 0, "pan", "scalar", 10.0, 60.0, "jacobi", True, None,
+    ...                (Fault(3, 4.0, "loss", 0.0), Fault(1, 6.0, "stuck", 2.5)), 0, ())
+    >>> s = fault_schedule(spec, 3)
+    >>> s.effectiveness(5.0).tolist(), s.applied(7.0, np.ones(3)).tolist()
+    ([1.0, 1.0, 0.0], [2.5, 1.0, 0.0])
+    """
+    events = [FaultEvent(f.time, f.actuator - 1, f.value, None) if f.kind == "loss"
+              else FaultEvent(f.time, f.actuator - 1, 1.0, f.value) for f in spec.faults]
+    return FaultSchedule.from_events(m, events)
+
+
+def _reference_changes(spec: RunSpec) -> dict[str, Any]:
+    """Scenario fields for the run's reference overrides (keys of ``REFERENCE_KEYS``)."""
+    ref = dict(spec.reference)
+    if not ref:
+        return {}
+    if spec.scenario == "scalar":
+        names = {"amplitude": "reference_amplitude", "period": "reference_period"}
+        return {names[k]: v for k, v in ref.items()}
+    from pan_fmu.positioning import Reference, paper_reference
+
+    paper = paper_reference()
+    x, y, psi = (ref.get(k, paper.points[-1][i]) for i, k in enumerate(("x", "y", "psi")))
+    return {"reference": Reference(paper.times, [[0.0, 0.0, 0.0], [x, 0.0, 0.0], [x, y, psi]])}
+
+
+def scenario_of(spec: RunSpec) -> Any:
+    """The scenario object of :mod:`pan_fmu.scenarios` that the run simulates.
+
+    Examples
+    --------
+    >>> from pan_fmu.campaign.config import default_config
+    >>> from pan_fmu.campaign.sampling import draw_runs
+    >>> spec = draw_runs(default_config("vessel", runs=1, seed=5, stop_time=100.0))[0]
+    >>> scenario = scenario_of(spec)
+    >>> scenario.stop_time, scenario.seed == spec.seed, scenario.faults.times.size > 0
+    (100.0, True, True)
+    """
+    from pan_fmu.scenarios import SCENARIOS
+
+    base = SCENARIOS[spec.scenario]()
+    changes: dict[str, Any] = {
+        "faults": fault_schedule(spec, base.B_matrix.shape[1]),
+        "stop_time": spec.stop_time,
+        "adaptive": spec.adaptive,
+        **_reference_changes(spec),
+    }
+    if spec.excitation is not None:
+        changes["excitation"] = spec.excitation
+    if spec.scenario == "vessel":
+        changes["seed"] = spec.seed
+    return base.replace(**changes)
+
+
+@dataclass(frozen=True)
+class Runner:
+    """A run function with the metric columns it returns and the metrics the report shows.
+
+    Subclasses implement :meth:`simulate`; calling the runner returns the run's metrics.
+    """
+
+    metric_names: tuple[str, ...] = ()
+    headlines: tuple[Headline, ...] = ()
+
+    def simulate(self, spec: RunSpec, scenario: Any) -> np.ndarray:
+        """Run ``scenario``; return FMPy's result format (``time``, ``component.variable``)."""
+        raise NotImplementedError
+
+    def __call__(self, spec: RunSpec) -> dict[str, float]:
+        from pan_fmu.campaign.measures import run_metrics
+
+        scenario = scenario_of(spec)
+        return run_metrics(self.simulate(spec, scenario), scenario, self.metric_names)
+
+
+@dataclass(frozen=True)
+class LoopRunner(Runner):
+    """The in-process closed loop of the library, no FMI."""
+
+    def simulate(self, spec: RunSpec, scenario: Any) -> np.ndarray:
+        from pan_fmu.loop import simulate_loop
+
+        return simulate_loop(scenario, spec.allocator, algorithm=spec.algorithm)
+
+
+def _unpack(ssp: bytes) -> Any:
+    """The System of the archive ``ssp``, unpacked once per process into its own folder."""
+    from pan_fmu.cosim import read_ssp
+    from pan_fmu.cosim.archive import extract
+
+    key = hashlib.sha256(ssp).hexdigest()
+    if key not in _SYSTEMS:
+        folder = Path(tempfile.mkdtemp(prefix=f"pan_fmu_campaign_{key[:8]}_"))
+        atexit.register(shutil.rmtree, folder, ignore_errors=True)
+        archive = folder / "system.ssp"
+        archive.write_bytes(ssp)
+        _SYSTEMS[key] = read_ssp(archive, extract(archive, folder / "system"))
+    return _SYSTEMS[key]
+
+
+@dataclass(frozen=True)
+class CosimRunner(Runner):
+    """One co-simulation through the FMUs per run.
+
+    Parameters
+    ----------
+    ssp : bytes
+        The scenario's ``.ssp`` archive (its FMUs inside).
+    """
+
+    ssp: bytes = field(default=b"", repr=False)
+
+    def simulate(self, spec: RunSpec, scenario: Any) -> np.ndarray:
+        from pan_fmu.cosim import simulate
+        from pan_fmu.experiment_parameters import fmu_parameters
+
+        system = _unpack(self.ssp)
+        overrides = fmu_parameters(scenario, spec.allocator, spec.algorithm)
+        components = tuple(replace(c, parameters={**c.parameters, **overrides.get(c.name, {})})
+                           for c in system.components)
+        return simulate(replace(system, components=components), stop_time=spec.stop_time,
+                        algorithm=spec.algorithm)
+
+
+def make_runner(config: CampaignConfig) -> Runner:
+    """The runner ``config.runner`` names, for ``config.scenario``."""
+    from pan_fmu.campaign.measures import headlines, metric_names
+
+    names, heads = metric_names(config.scenario), headlines(config.scenario)
+    if config.runner == "loop":
+        return LoopRunner(names, heads)
+    from pan_fmu.build import ssp_path
+
+    return CosimRunner(names, heads, ssp=ssp_path(config.scenario).read_bytes())
