@@ -8,9 +8,11 @@ effectiveness w (for plots and checks only; nothing in the control chain may rea
 from pythonfmu.default_experiment import DefaultExperiment
 
 from pan_fmu import scalar
+from pan_fmu.scenarios import ScalarScenario
 from pan_fmu.slave import BlockSlave
 from pan_fmu.slave_tables import FAULT_PARAMETERS, declare_faults, fault_schedule
 
+SCENARIO = ScalarScenario()
 #: rows of the fault table (the paper's schedule (45) uses two)
 FAULT_ROWS = 6
 
@@ -24,7 +26,7 @@ class ScalarPlant(BlockSlave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        plant = scalar.ScalarPlant()
+        plant = SCENARIO.make_plant()
         self.m = plant.m
         self.parameter("A", plant.A, "1/s", "state coefficient A")
         self.parameter("B", plant.B, "1/s", "input row B (one entry per actuator)")

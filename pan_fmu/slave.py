@@ -40,7 +40,9 @@ from pythonfmu.variables import Boolean, Integer, Real, String
 
 from pan_fmu.blocks import variables
 
-__all__ = ["BlockSlave", "UNITS", "Unit", "element_names"]
+__all__ = [
+    "BlockSlave", "UNITS", "Unit", "ETA_UNITS", "NU_UNITS", "FORCE_UNITS", "element_names",
+]
 
 #: a unit name, None for a variable without a unit, or one name per column (last index)
 Unit = str | tuple[str, ...] | None
@@ -57,7 +59,13 @@ UNITS: dict[str, tuple[dict[str, int], float]] = {
     "bis.velocity": ({"m": 1, "s": -1}, (9.81 * 76.2) ** 0.5),
     "bis.angular_velocity": ({"rad": 1, "s": -1}, (9.81 / 76.2) ** 0.5),
     "bis.force": ({"kg": 1, "m": 1, "s": -2}, 6.4e6 * 9.81),
+    "bis.moment": ({"kg": 1, "m": 2, "s": -2}, 6.4e6 * 9.81 * 76.2),
 }
+
+#: units of the vessel's eta, nu and generalised force (surge, sway, yaw)
+ETA_UNITS = ("bis.length", "bis.length", "rad")
+NU_UNITS = ("bis.velocity", "bis.velocity", "bis.angular_velocity")
+FORCE_UNITS = ("bis.force", "bis.force", "bis.moment")
 
 
 def element_names(name: str, shape: tuple[int, ...]) -> list[tuple[str, tuple[int, ...]]]:

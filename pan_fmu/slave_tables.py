@@ -16,6 +16,7 @@ import numpy as np
 
 from pan_fmu.faults import FaultSchedule
 from pan_fmu.positioning import Reference
+from pan_fmu.slave import ETA_UNITS
 
 __all__ = [
     "FAULT_PARAMETERS",
@@ -97,8 +98,7 @@ def declare_reference(slave, ref: Reference, rows: int) -> None:
     times = np.concatenate([ref.times, ref.times[-1] + 1.0 + np.arange(rows - k)])
     slave.parameter("ref_time", times, "s",
                     "reference table: instant from which row k holds (strictly increasing)")
-    slave.parameter("ref_eta", _padded(ref.points, rows),
-                    ("bis.length", "bis.length", "rad"),
+    slave.parameter("ref_eta", _padded(ref.points, rows), ETA_UNITS,
                     "reference table: set-point eta_d of row k (bis length, bis length, rad)")
 
 
