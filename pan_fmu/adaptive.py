@@ -1,0 +1,132 @@
+"""The adaptive allocator block: an allocation strategy, RLS of w and null-space excitation.
+
+This is what the Allocator FMU wraps (paper Figure 1, "control allocator" fed by the fault
+identification). One ``step(t, h, v, y)``:
+
+1. pairs y (the force the observer recovered for the last interval) with the command that was
+   applied over that interval, ``measurement_delay`` outputs ago, and updates the RLS estimate
+   w_hat (:class:`~pan_fmu.estimation.EffectivenessRLS`) if ``adaptive``;
+2. allocates v with B diag(w_hat) (:func:`pan_fmu.allocation.make_allocator`);
+3. adds the excitation along the null space of B diag(w_hat)
+   (:class:`~pan_fmu.estimation.NullSpaceExcitation`), within the bounds;
+4. returns u, w_hat, the integer status (:data:`pan_fmu.allocation.STATUS_CODES`) and the
+   iterations, the outputs at t + h.
+
+``measurement_delay`` depends on the master's algorithm (README "Timing convention"). Under
+Gauss-Seidel (plant -> observer -> controller -> allocator) the y read at t_k is that of
+[t_k, t_k+1] under the current output u(t_k), produced one call ago: delay 1. Under Jacobi each
+link delays by one step: the observer's y read at t_k is that of [t_k-2, t_k-1], under the
+output produced three calls ago: delay 3.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from typing import NamedTuple
+
+import numpy as np
+
+from pan_fmu.allocation import STATUS_CODES, make_allocator
+from pan_fmu.blocks import as_step
+from pan_fmu.estimation import EffectivenessRLS, NullSpaceExcitation, RLSSettings
+
+__all__ = ["AllocatorOutputs", "AdaptiveAllocator", "MEASUREMENT_DELAY"]
+
+#: ``measurement_delay`` for each master algorithm
+MEASUREMENT_DELAY = {"gauss-seidel": 1, "jacobi": 3}
+
+
+class AllocatorOutputs(NamedTuple):
+    """Outputs of :class:`AdaptiveAllocator`."""
+
+    u: np.ndarray
+    w_hat: np.ndarray
+    status: int
+    iterations: int
+
+
+class AdaptiveAllocator:
+    """Allocation with on-line effectiveness estimation: ``step(t, h, v, y) -> outputs``.
+
+    Parameters
+    ----------
+    B : array_like (n, m)
+        Nominal control matrix.
+    umin, umax : array_like (m,) or float
+        Actuator bounds.
+    method : str
+        Allocation strategy for :func:`~pan_fmu.allocation.make_allocator`.
+    adaptive : bool
+        Update w_hat by RLS; if False, w_hat stays ``w0``.
+    rls : RLSSettings, optional
+        Estimator tuning.
+    excitation : float
+        Amplitude of the null-space excitation, fraction of the half-range (0: off).
+    excitation_period : float
+        Fundamental period of the excitation (s).
+    measurement_delay : int
+        How many outputs ago the u that produced the y of a call was output (see module doc).
+    w0 : array_like (m,), optional
+        Initial estimate, default ones.
+    **options
+        Passed to the allocation strategy.
+
+    Examples
+    --------
+    >>> alloc = AdaptiveAllocator([[1.0, 1.0, 1.0]], -5.0, 5.0, method="pinv")
+    >>> out = alloc.step(0.0, 0.1, [3.0], [0.0])
+    >>> out.u.round(6).tolist(), out.status
+    ([1.0, 1.0, 1.0], 0)
+    """
+
+    def __init__(
+        self,
+        B,
+        umin,
+        umax,
+        method: str = "pan",
+        adaptive: bool = True,
+        rls: RLSSettings | None = None,
+        excitation: float = 0.0,
+        excitation_period: float = 2.0,
+        measurement_delay: int = 1,
+        w0=None,
+        **options,
+    ):
+        self.allocator = make_allocator(method, B, umin, umax, **options)
+        self.method = method
+        self.n, self.m = self.allocator.n, self.allocator.m
+        self.adaptive = bool(adaptive)
+        self.estimator = EffectivenessRLS(self.allocator.B, rls, w0)
+        self.excitation = NullSpaceExcitation(
+            self.allocator.umin, self.allocator.umax, excitation, excitation_period
+        )
+        if int(measurement_delay) != measurement_delay or measurement_delay < 1:
+            raise ValueError(f"measurement_delay must be an integer >= 1, got {measurement_delay}")
+        start = np.zeros(self.m)
+        self.history = deque([start] * int(measurement_delay), maxlen=int(measurement_delay))
+        self._outputs = AllocatorOutputs(start, self.estimator.w.copy(), 0, 0)
+
+    @property
+    def outputs(self) -> AllocatorOutputs:
+        """Current outputs (u = 0, w_hat = w0, status 0 before the first step)."""
+        return self._outputs
+
+    @property
+    def w_hat(self) -> np.ndarray:
+        """The current effectiveness estimate."""
+        return self.estimator.w.copy()
+
+    def step(self, t: float, h: float, v, y) -> AllocatorOutputs:
+        """Read v and y at t; return the command for t + h."""
+        t, h = as_step(t, h)
+        if self.adaptive:
+            self.estimator.update(self.history[0], y)
+        w_hat = self.estimator.w.copy()
+        result = self.allocator.allocate(v, w_hat)
+        u = result.u
+        if self.excitation.enabled and result.status != "invalid-input":
+            u = u + self.excitation(t + h, u, self.allocator.null_space(w_hat))
+        self.history.append(u)
+        self._outputs = AllocatorOutputs(u, w_hat, STATUS_CODES[result.status], result.iterations)
+        return self._outputs

@@ -1,0 +1,233 @@
+"""On-line estimation of actuator effectiveness: RLS of w, and the null-space excitation.
+
+The paper (section 4) identifies the effectiveness W = diag(w) of (6) by recursive least squares.
+The measurement is the generalised force achieved over the last step, y = B diag(u) w (+ noise),
+recovered from the plant's measurements by an observer with the nominal model. So the regression
+is linear in w with the n x m regressor Phi = B diag(u):
+
+    S = lambda I + Phi P Phi^T,   K = P Phi^T S^-1
+    w <- Pi_[0,1](w + K (y - Phi w)),   P <- (P - K Phi P) / lambda
+
+with forgetting lambda, the eigenvalues of P clipped to ``[p_min, p_max]`` (no covariance wind-up
+when u carries no information; never a frozen estimator), the projection Pi onto [0, 1], and a
+covariance reset to ``p0`` when the prediction error stays above ``jump_threshold`` for
+``jump_steps`` updates (a fault is a jump of w),
+the test being relative to ||y|| plus a floor at the noise level.
+
+Actuators with equal columns of B diag(u) (the scalar plant's three, the vessel's twins 1-2 and
+3-4, driven alike by the allocator) cannot be told apart from y. :class:`NullSpaceExcitation`
+adds a small deterministic multi-sine to u along the null space of B diag(w_hat): if w_hat is
+right it changes nothing in the achieved force, if it is wrong it shows in y. This is the
+paper's "increasing the persistent excitation (PE) degree of signals" (Figures 10-11).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pan_fmu.blocks import as_positive, as_vector
+from pan_fmu.faults import check_effectiveness
+
+__all__ = ["RLSSettings", "EffectivenessRLS", "NullSpaceExcitation", "max_step_in_box"]
+
+
+@dataclass(frozen=True)
+class RLSSettings:
+    """Tuning of :class:`EffectivenessRLS`.
+
+    Parameters
+    ----------
+    forgetting : float
+        lambda in (0, 1].
+    p0 : float
+        Initial (and reset) covariance, p0 I.
+    p_min, p_max : float
+        Bounds on the eigenvalues of P, 0 <= p_min <= p0 <= p_max.
+    jump_threshold : float
+        Relative part of the jump test: a step counts as a jump when the prediction error
+        satisfies ||y - Phi w|| > jump_threshold ||y|| + jump_floor.
+    jump_floor : float
+        Absolute part of the jump test (units of y): the measurement noise level.
+    jump_steps : int
+        Consecutive jump steps that trigger a covariance reset (0 disables the reset).
+    min_regressor : float
+        Updates with ||Phi||_F below this carry no information and are skipped.
+    """
+
+    forgetting: float = 0.98
+    p0: float = 1.0
+    p_min: float = 1e-4
+    p_max: float = 1e3
+    jump_threshold: float = 0.1
+    jump_floor: float = 1e-6
+    jump_steps: int = 3
+    min_regressor: float = 1e-9
+
+    def __post_init__(self):
+        if not 0.0 < self.forgetting <= 1.0:
+            raise ValueError(f"forgetting must be in (0, 1], got {self.forgetting!r}")
+        as_positive("p0", self.p0)
+        as_positive("p_max", self.p_max)
+        if not 0.0 <= self.p_min <= self.p0 <= self.p_max:
+            raise ValueError(
+                f"p_min, p0, p_max must satisfy 0 <= p_min <= p0 <= p_max, got "
+                f"{self.p_min!r}, {self.p0!r}, {self.p_max!r}"
+            )
+        as_positive("jump_threshold", self.jump_threshold)
+        if not self.jump_floor >= 0.0:
+            raise ValueError(f"jump_floor must be >= 0, got {self.jump_floor!r}")
+        if int(self.jump_steps) != self.jump_steps or self.jump_steps < 0:
+            raise ValueError(f"jump_steps must be an integer >= 0, got {self.jump_steps!r}")
+        if not self.min_regressor >= 0.0:
+            raise ValueError(f"min_regressor must be >= 0, got {self.min_regressor!r}")
+
+
+class EffectivenessRLS:
+    """Recursive least squares of the effectiveness w in y = B diag(u) w.
+
+    Parameters
+    ----------
+    B : array_like (n, m)
+        Nominal control matrix.
+    settings : RLSSettings, optional
+    w0 : array_like (m,), optional
+        Initial estimate in [0, 1]; default all ones (healthy).
+
+    Examples
+    --------
+    >>> rls = EffectivenessRLS([[1.0, 1.0]], RLSSettings(forgetting=1.0, p0=100.0))
+    >>> for u in ([1.0, 0.0], [0.0, 1.0], [1.0, 1.0]):
+    ...     w_hat = rls.update(u, [1.0 * u[0] + 0.5 * u[1]])
+    >>> np.round(w_hat, 2)
+    array([1. , 0.5])
+    """
+
+    def __init__(self, B, settings: RLSSettings | None = None, w0=None):
+        self.B = np.array(B, dtype=float)
+        if self.B.ndim != 2 or not np.all(np.isfinite(self.B)):
+            raise ValueError(f"B must be a finite 2-D array, got shape {self.B.shape}")
+        self.n, self.m = self.B.shape
+        self.settings = RLSSettings() if settings is None else settings
+        self.w = np.ones(self.m) if w0 is None else check_effectiveness("w0", w0, self.m)
+        self.P = self.settings.p0 * np.eye(self.m)
+        self.jump_count = 0
+        self.resets = 0
+
+    def reset_covariance(self) -> None:
+        """Reset P to p0 I (the estimate is kept)."""
+        self.P = self.settings.p0 * np.eye(self.m)
+        self.jump_count = 0
+        self.resets += 1
+
+    def prediction_error(self, u: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """y - B diag(u) w_hat."""
+        return y - self.B @ (u * self.w)
+
+    def update(self, u, y) -> np.ndarray:
+        """Take one measurement y of the force produced by u; return the new estimate.
+
+        A non-finite ``u`` or ``y`` is skipped (the estimate is kept).
+        """
+        u = np.asarray(u, dtype=float).reshape(self.m)
+        y = np.asarray(y, dtype=float).reshape(self.n)
+        s = self.settings
+        phi = self.B * u
+        if not (np.isfinite(u).all() and np.isfinite(y).all()):
+            return self.w.copy()
+        if np.linalg.norm(phi) <= s.min_regressor:
+            return self.w.copy()
+        error = y - phi @ self.w
+        self._detect_jump(error, y)
+        PphiT = self.P @ phi.T
+        gain = np.linalg.solve(s.forgetting * np.eye(self.n) + phi @ PphiT, PphiT.T).T
+        self.w = np.clip(self.w + gain @ error, 0.0, 1.0)
+        self.P = self._bounded((self.P - gain @ PphiT.T) / s.forgetting)
+        return self.w.copy()
+
+    def _detect_jump(self, error: np.ndarray, y: np.ndarray) -> None:
+        s = self.settings
+        jump = np.linalg.norm(error) > s.jump_threshold * np.linalg.norm(y) + s.jump_floor
+        self.jump_count = self.jump_count + 1 if jump else 0
+        if s.jump_steps and self.jump_count >= s.jump_steps:
+            self.reset_covariance()
+
+    def _bounded(self, P: np.ndarray) -> np.ndarray:
+        values, vectors = np.linalg.eigh(0.5 * (P + P.T))
+        clipped = np.clip(values, self.settings.p_min, self.settings.p_max)
+        return (vectors * clipped) @ vectors.T
+
+
+def max_step_in_box(u: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:
+    """The largest alpha in [0, 1] with lo <= u + alpha d <= hi (u itself inside the box).
+
+    Examples
+    --------
+    >>> max_step_in_box(np.array([0.5]), np.array([1.0]), np.array([-1.0]), np.array([1.0]))
+    0.5
+    """
+    room = np.where(d > 0.0, hi - u, np.where(d < 0.0, lo - u, np.inf))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratios = np.where(d != 0.0, room / d, np.inf)
+    return float(np.clip(np.min(ratios, initial=1.0), 0.0, 1.0))
+
+
+class NullSpaceExcitation:
+    """A deterministic multi-sine along the null space of B diag(w_hat), kept within the box.
+
+    The raw signal has one sine per actuator, ``s_j(t) = a_j sin(2 pi (j + 1) t / period +
+    pi j / m)`` with a_j = ``amplitude`` times the half-range of actuator j; it is projected with
+    the orthogonal projector N N^T onto the null space (N orthonormal: the projector, unlike N,
+    does not depend on the SVD's choice of basis, so the signal is smooth in w_hat), then scaled
+    by the largest factor in [0, 1] that keeps u + d within [umin, umax].
+
+    Parameters
+    ----------
+    umin, umax : array_like (m,)
+        Actuator bounds.
+    amplitude : float
+        Fraction of each actuator's half-range; 0 turns the excitation off.
+    period : float
+        Fundamental period (s) of the multi-sine.
+
+    Examples
+    --------
+    >>> exc = NullSpaceExcitation([-5.0] * 3, [5.0] * 3, amplitude=0.1, period=2.0)
+    >>> N = np.linalg.svd(np.ones((1, 3)))[2][1:].T
+    >>> d = exc(0.3, np.zeros(3), N)
+    >>> bool(abs(d.sum()) < 1e-12 and np.any(d != 0.0))
+    True
+    """
+
+    def __init__(self, umin, umax, amplitude: float = 0.0, period: float = 2.0):
+        self.umin = as_vector("umin", umin)
+        self.umax = as_vector("umax", umax, self.umin.size)
+        self.m = self.umin.size
+        self.amplitude = float(as_vector("amplitude", amplitude, 1)[0])
+        if self.amplitude < 0.0:
+            raise ValueError(f"amplitude must be >= 0, got {amplitude!r}")
+        self.period = as_positive("period", period)
+        index = np.arange(self.m)
+        self._scale = self.amplitude * 0.5 * (self.umax - self.umin)
+        self._omega = 2.0 * np.pi * (index + 1) / self.period
+        self._phase = np.pi * index / self.m
+
+    @property
+    def enabled(self) -> bool:
+        """False when the amplitude is 0."""
+        return self.amplitude > 0.0
+
+    def signal(self, t: float) -> np.ndarray:
+        """The raw multi-sine s(t), before projection."""
+        return self._scale * np.sin(self._omega * t + self._phase)
+
+    def __call__(self, t: float, u: np.ndarray, null: np.ndarray) -> np.ndarray:
+        """The excitation d to add to ``u`` at time t, for the null-space basis ``null`` (m, k).
+
+        B diag(w_hat) d = 0 and umin <= u + d <= umax (for u within the box).
+        """
+        if not self.enabled or null.shape[1] == 0:
+            return np.zeros(self.m)
+        raw = null @ (null.T @ self.signal(t))
+        return max_step_in_box(u, raw, self.umin, self.umax) * raw

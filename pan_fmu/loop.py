@@ -1,0 +1,111 @@
+"""The in-process closed loop: the four blocks of a scenario stepped one step at a time, no FMI.
+
+This is the reference the co-simulation of the same scenario must reproduce, and the monolithic
+baseline of the co-simulation benchmark. It follows README "Timing convention" exactly:
+
+* every output holds its start value at t = 0 (recorded as the first row);
+* time is counted in integer steps, t_k = k h;
+* ``gauss-seidel``: blocks are stepped in :data:`~pan_fmu.scenarios.ORDER` (plant, observer,
+  controller, allocator), each with the outputs its predecessors have just produced;
+* ``jacobi``: every block is stepped with the outputs of the previous communication point.
+
+The result is FMPy's format: a NumPy structured array, first field ``time``, then every output
+of every block as ``component.variable`` (``plant.x``, ``allocator.u[2]``, ``plant.eta[3]``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pan_fmu.blocks import variables
+from pan_fmu.scenarios import ORDER, SCENARIOS
+
+__all__ = ["simulate_loop", "ALGORITHMS"]
+
+ALGORITHMS = ("gauss-seidel", "jacobi")
+
+#: FMI Integer outputs (recorded as int32)
+_INTEGERS = {"allocator.status", "allocator.iterations"}
+
+
+def _inputs(connections, outputs: dict, component: str) -> dict:
+    """Keyword inputs of ``component`` from the current outputs of its sources."""
+    return {
+        name: getattr(outputs[source], variable)
+        for (target, name), (source, variable) in connections.items()
+        if target == component
+    }
+
+
+def _row(outputs: dict) -> dict[str, float]:
+    return {
+        f"{component}.{name}": value
+        for component in ORDER
+        for name, value in variables(outputs[component]).items()
+    }
+
+
+def simulate_loop(
+    scenario,
+    allocator: str = "pan",
+    *,
+    algorithm: str = "gauss-seidel",
+    stop_time: float | None = None,
+    **options,
+) -> np.ndarray:
+    """Run one scenario in closed loop and return the trajectories.
+
+    Parameters
+    ----------
+    scenario : ScalarScenario, VesselScenario or str
+        The scenario (``"scalar"`` or ``"vessel"`` for the defaults).
+    allocator : str
+        Allocation strategy: pan, pinv, rpi, direct, qp.
+    algorithm : str
+        ``gauss-seidel`` (default) or ``jacobi``.
+    stop_time : float, optional
+        Default the scenario's ``stop_time``.
+    **options
+        Passed to the allocation strategy.
+
+    Returns
+    -------
+    numpy.ndarray
+        Structured array, one row per communication point (k = 0 .. steps).
+
+    Examples
+    --------
+    >>> result = simulate_loop("scalar", "pinv", stop_time=1.0)
+    >>> result.dtype.names[:3], result.shape
+    (('time', 'plant.x', 'plant.w[1]'), (11,))
+    """
+    if isinstance(scenario, str):
+        if scenario not in SCENARIOS:
+            raise ValueError(f"scenario must be one of {sorted(SCENARIOS)}, got {scenario!r}")
+        scenario = SCENARIOS[scenario]()
+    if algorithm not in ALGORITHMS:
+        raise ValueError(f"algorithm must be one of {ALGORITHMS}, got {algorithm!r}")
+    if stop_time is not None:
+        scenario = scenario.replace(stop_time=float(stop_time))
+    blocks = scenario.blocks(allocator, algorithm, **options)
+    connections = scenario.connections
+    h, steps = scenario.step, scenario.steps
+    outputs = {name: blocks[name].outputs for name in ORDER}
+    first = _row(outputs)
+    dtype = [("time", np.float64)] + [
+        (name, np.int32 if name in _INTEGERS else np.float64) for name in first
+    ]
+    result = np.zeros(steps + 1, dtype=dtype)
+    _record(result, 0, 0.0, first)
+    for k in range(steps):
+        t = k * h
+        previous = dict(outputs)
+        for name in ORDER:
+            source = outputs if algorithm == "gauss-seidel" else previous
+            outputs[name] = blocks[name].step(t, h, **_inputs(connections, source, name))
+        _record(result, k + 1, (k + 1) * h, _row(outputs))
+    return result
+
+
+def _record(result: np.ndarray, index: int, t: float, row: dict[str, float]) -> None:
+    result[index] = (t, *row.values())

@@ -1,0 +1,178 @@
+"""Metrics of a closed-loop run, from any result in FMPy's format with the standard field names.
+
+The fields read are ``time``, ``controller.v[i]``, ``allocator.u[j]``, ``allocator.w_hat[j]``,
+``plant.w[j]`` and the tracked outputs (``plant.x``; ``plant.eta[k]``), so the same functions
+score the in-process loop (:mod:`pan_fmu.loop`), our co-simulation and a libcosim run. The
+functions take plain arrays and callables; :func:`summary` gathers them for a scenario.
+
+All rows are compared at the same instant: under Gauss-Seidel u(t_k) is the allocation of
+v(t_k), so ``v - B diag(w) u`` on one row is the allocation error of that step.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = [
+    "columns",
+    "tracking_iae",
+    "allocation_error",
+    "bound_violations",
+    "estimation_error",
+    "settle_time",
+    "recovery_times",
+    "identification_times",
+    "summary",
+]
+
+
+def columns(result: np.ndarray, base: str) -> np.ndarray:
+    """Stack the fields ``base[1]``, ``base[2]`` ... into an array of shape (rows, k).
+
+    Examples
+    --------
+    >>> r = np.zeros(2, dtype=[("time", float), ("a.u[1]", float), ("a.u[2]", float)])
+    >>> columns(r, "a.u").shape
+    (2, 2)
+    """
+    names = []
+    while f"{base}[{len(names) + 1}]" in (result.dtype.names or ()):
+        names.append(f"{base}[{len(names) + 1}]")
+    if not names:
+        raise ValueError(f"result has no field {base}[1]")
+    return np.column_stack([np.asarray(result[name], dtype=float) for name in names])
+
+
+def tracking_iae(result: np.ndarray, tracked: dict) -> dict[str, float]:
+    """Integral of the absolute tracking error per tracked field (trapezoidal rule).
+
+    Parameters
+    ----------
+    result : structured ndarray
+    tracked : dict
+        Field name -> reference r(t) (a callable).
+
+    Returns
+    -------
+    dict
+        Field name -> IAE (units of the field times seconds).
+    """
+    time = result["time"]
+    return {
+        name: float(np.trapezoid(np.abs(tracking_error(result, name, ref)), time))
+        for name, ref in tracked.items()
+    }
+
+
+def tracking_error(result: np.ndarray, name: str, reference) -> np.ndarray:
+    """``field - r(t)`` on every row."""
+    r = np.array([reference(t) for t in result["time"]])
+    return np.asarray(result[name], dtype=float) - r
+
+
+def allocation_error(result: np.ndarray, B) -> np.ndarray:
+    """||v - B diag(w) u||_2 on every row, w the plant's true effectiveness."""
+    B = np.asarray(B, dtype=float)
+    achieved = (columns(result, "allocator.u") * columns(result, "plant.w")) @ B.T
+    return np.linalg.norm(columns(result, "controller.v") - achieved, axis=1)
+
+
+def bound_violations(result: np.ndarray, umin, umax, tol: float = 1e-9) -> tuple[int, float]:
+    """Count of (row, actuator) commands outside ``[umin - tol, umax + tol]``; the worst excess.
+
+    Examples
+    --------
+    >>> r = np.zeros(1, dtype=[("time", float), ("allocator.u[1]", float)])
+    >>> r["allocator.u[1]"] = 1.5
+    >>> bound_violations(r, -1.0, 1.0)
+    (1, 0.5)
+    """
+    u = columns(result, "allocator.u")
+    excess = np.maximum(u - np.asarray(umax), np.asarray(umin) - u)
+    return int(np.count_nonzero(excess > tol)), float(max(excess.max(), 0.0))
+
+
+def estimation_error(result: np.ndarray) -> np.ndarray:
+    """max_j |w_hat_j - w_j| on every row."""
+    return np.abs(columns(result, "allocator.w_hat") - columns(result, "plant.w")).max(axis=1)
+
+
+def settle_time(time: np.ndarray, error: np.ndarray, start: float, end: float, tol: float) -> float:
+    """Time from ``start`` until ``|error| <= tol`` for good within ``[start, end)``.
+
+    Returns 0 if the error never exceeds ``tol`` in the window and ``inf`` if it still does on
+    the window's last row (not settled).
+
+    Examples
+    --------
+    >>> t = np.arange(10.0)
+    >>> settle_time(t, np.array([0, 0, 5, 5, 1, 0, 0, 0, 0, 0.0]), 2.0, 10.0, 0.5)
+    3.0
+    """
+    window = (time >= start) & (time < end)
+    t, e = time[window], np.abs(error[window])
+    above = np.flatnonzero(e > tol)
+    if above.size == 0:
+        return 0.0
+    if above[-1] == e.size - 1:
+        return float("inf")
+    return float(t[above[-1] + 1] - start)
+
+
+def _windows(fault_times, events, stop: float) -> list[tuple[float, float]]:
+    """(fault time, next event after it or stop) for each fault."""
+    events = np.asarray(events, dtype=float)
+    spans = []
+    for tf in fault_times:
+        later = events[events > tf]
+        spans.append((float(tf), float(later[0]) if later.size else stop))
+    return spans
+
+
+def recovery_times(result, tracked: dict, fault_times, events, tol: float) -> list[float]:
+    """Per fault: time until every tracked field is within ``tol`` of its reference for good.
+
+    The window of a fault ends at the next event (reference switch or fault), so a later
+    set-point change is not mistaken for a slow recovery.
+    """
+    time = result["time"]
+    worst = np.max([np.abs(tracking_error(result, n, r)) for n, r in tracked.items()], axis=0)
+    stop = float(time[-1]) + 1.0
+    return [settle_time(time, worst, a, b, tol) for a, b in _windows(fault_times, events, stop)]
+
+
+def identification_times(result, fault_times, tol: float) -> list[float]:
+    """Per fault: time until max_j |w_hat_j - w_j| <= tol for good (until the next fault)."""
+    time = result["time"]
+    error = estimation_error(result)
+    stop = float(time[-1]) + 1.0
+    spans = _windows(fault_times, fault_times, stop)
+    return [settle_time(time, error, a, b, tol) for a, b in spans]
+
+
+def summary(result: np.ndarray, scenario) -> dict[str, float]:
+    """Every metric of one run of ``scenario`` (a ScalarScenario or VesselScenario), flat.
+
+    Keys: ``iae <field>``, ``recovery <k> (s)`` and ``identified <k> (s)`` per fault k (1-based),
+    ``violations``, ``max excess``, ``alloc err rms``, ``alloc err max``, ``w err final``.
+    """
+    faults = scenario.faults.times
+    tracked = scenario.tracked()
+    out = {f"iae {name}": value for name, value in tracking_iae(result, tracked).items()}
+    recovery = recovery_times(result, tracked, faults, scenario.events(), scenario.recovery_tol)
+    identified = identification_times(result, faults, scenario.identification_tol)
+    for k, (rec, ident) in enumerate(zip(recovery, identified, strict=True), start=1):
+        out[f"recovery {k} (s)"] = rec
+        out[f"identified {k} (s)"] = ident
+    count, excess = bound_violations(result, scenario.umin, scenario.umax)
+    error = allocation_error(result, scenario.B_matrix)
+    out.update(
+        {
+            "violations": count,
+            "max excess": excess,
+            "alloc err rms": float(np.sqrt(np.mean(error**2))),
+            "alloc err max": float(error.max()),
+            "w err final": float(estimation_error(result)[-1]),
+        }
+    )
+    return out
