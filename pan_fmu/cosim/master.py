@@ -1,7 +1,8 @@
 """The fixed-step master algorithm: Jacobi and Gauss-Seidel sweeps over FMPy's ``FMU2Slave``.
 
-README "Timing convention" is binding. Before the first step every FMU is initialised and its
-outputs (start values) are exchanged once, as libcosim does. Communication point ``k`` is
+README "Timing convention" is binding. Before the first step every FMU is initialised and the
+outputs (start values) are exchanged, as libcosim does: one sweep per FMU, so that a start value
+also reaches the FMUs behind a chain of direct feedthrough. Communication point ``k`` is
 ``t_k = t_0 + k h`` (integer step counting, no drift of ``t``); the result holds ``k = 0..N``.
 
 * Jacobi (libcosim's fixed-step algorithm): every FMU is stepped over ``[t_k, t_k + h]`` with
@@ -47,6 +48,8 @@ from pan_fmu.cosim.system import Component, System, read_ssp
 
 ALGORITHMS = ("jacobi", "gauss-seidel")
 _LOG_LINES = 5
+#: the last log messages of each FMU instance, by instance name
+_LOGS: dict[str, deque[str]] = {}
 
 
 class CosimError(RuntimeError):
@@ -75,7 +78,8 @@ class _Slave:
 
     def __init__(self, component: Component, start_time: float, stack: ExitStack):
         self.name = component.name
-        self.messages: deque[str] = deque(maxlen=_LOG_LINES)
+        self.messages = _LOGS.setdefault(self.name, deque(maxlen=_LOG_LINES))
+        self.messages.clear()
         description = read_model_description(str(component.source), validate=False)
         if description.coSimulation is None:
             raise ValueError(f"component {self.name!r}: {component.source} is no co-simulation FMU")
@@ -95,6 +99,8 @@ class _Slave:
         self.call = "fmi2Instantiate"
         self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
         stack.callback(self._free)
+        self.call = "fmi2SetDebugLogging"
+        self.fmu.setDebugLogging(True, [])
         self.call = "fmi2SetupExperiment"
         self.fmu.setupExperiment(startTime=start_time)
         self._set_parameters(component)
@@ -106,7 +112,10 @@ class _Slave:
 
     def _make_callbacks(self) -> fmi2CallbackFunctions:
         def logger(component, instance, status, category, message):
-            self.messages.append(message.decode("utf-8", "replace"))
+            # routed by instance name: FMUs built by the same tool may share one logger
+            name = instance.decode("utf-8", "replace") if instance else self.name
+            _LOGS.setdefault(name, deque(maxlen=_LOG_LINES)).append(
+                message.decode("utf-8", "replace"))
 
         callbacks = fmi2CallbackFunctions()
         callbacks.logger = fmi2CallbackLoggerTYPE(logger)
@@ -189,7 +198,12 @@ def _buffers(slave: _Slave, names: Sequence[str], ctype):
 
 
 class _Bus:
-    """Where each real output lives in the exchange vector, and what each input reads."""
+    """Where each real output lives in the exchange vector, and what each input reads.
+
+    The real bus holds, FMU after FMU, the outputs that are connected or recorded (so that
+    each FMU fills one contiguous slice with one ``fmi2GetReal``); the discrete bus holds the
+    recorded integers then booleans of each FMU. ``fields`` lists the recorded columns.
+    """
 
     def __init__(self, system: System, slaves: dict[str, _Slave], record: Sequence[str] | None):
         reals: dict[str, list[str]] = {name: [] for name in slaves}
@@ -197,27 +211,38 @@ class _Bus:
         for c in system.connections:
             _check_connection(c, slaves)
             _add_once(reals[c.start_component], c.start_variable)
-        for field in _recorded(slaves, record):
+        recorded = _recorded(slaves, record)
+        for field in recorded:
             component, variable = field.split(".", 1)
             kind = slaves[component].variables[variable].type
-            target = reals if kind == "Real" else discretes
-            _add_once(target[component], variable)
-        self.real_names = [f"{n}.{v}" for n in slaves for v in reals[n]]
-        slot = {name: j for j, name in enumerate(self.real_names)}
-        self.discrete_names: list[tuple[str, str]] = []
+            _add_once((reals if kind == "Real" else discretes)[component], variable)
+        for name, slave in slaves.items():  # integers first, then booleans
+            discretes[name].sort(key=lambda v, s=slave: s.variables[v].type == "Boolean")
+        real_slot = {f"{n}.{v}": j for j, (n, v) in
+                     enumerate((n, v) for n in slaves for v in reals[n])}
+        discrete_slot = {f"{n}.{v}": j for j, (n, v) in
+                         enumerate((n, v) for n in slaves for v in discretes[n])}
         for name, slave in slaves.items():
-            first = slot[f"{name}.{reals[name][0]}"] if reals[name] else 0
-            ordered = sorted(discretes[name], key=lambda v: slave.variables[v].type == "Boolean")
-            start = len(self.discrete_names)
-            self.discrete_names += [(f"{name}.{v}", slave.variables[v].type) for v in ordered]
             inputs = [c for c in system.connections if c.end_component == name]
-            sources = np.array([slot[f"{c.start_component}.{c.start_variable}"] for c in inputs],
-                               dtype=np.intp)
-            slave.bind([c.end_variable for c in inputs], sources, reals[name],
-                       slice(first, first + len(reals[name])), ordered,
-                       slice(start, len(self.discrete_names)))
-        self.values = np.zeros(len(self.real_names))
-        self.discrete = np.zeros(len(self.discrete_names), dtype=np.int32)
+            sources = np.array([real_slot[f"{c.start_component}.{c.start_variable}"]
+                                for c in inputs], dtype=np.intp)
+            slave.bind([c.end_variable for c in inputs], sources,
+                       reals[name], _slots(real_slot, name, reals[name]),
+                       discretes[name], _slots(discrete_slot, name, discretes[name]))
+        self.fields = []
+        for field in recorded:
+            component, variable = field.split(".", 1)
+            kind = slaves[component].variables[variable].type
+            slot = real_slot if kind == "Real" else discrete_slot
+            self.fields.append((field, kind, slot[field]))
+        self.values = np.zeros(len(real_slot))
+        self.discrete = np.zeros(len(discrete_slot), dtype=np.int32)
+
+
+def _slots(slot: dict[str, int], component: str, variables: Sequence[str]) -> slice:
+    """The contiguous bus slice of ``component``'s ``variables``."""
+    first = slot[f"{component}.{variables[0]}"] if variables else 0
+    return slice(first, first + len(variables))
 
 
 def _add_once(names: list[str], name: str) -> None:
@@ -335,11 +360,13 @@ def _run(system: System, stop_time, step_size, algorithm, record) -> np.ndarray:
             names = gauss_seidel_order(list(slaves), system.connections,
                                        {n: s.dependencies for n, s in slaves.items()})
             order = [slaves[n] for n in names]
-        recorder = Recorder(count + 1, bus.real_names, bus.discrete_names)
+        recorder = Recorder(count + 1, len(bus.values), len(bus.discrete), bus.fields)
         slave, time = order[0], t0
         try:
-            for slave in order:
-                slave.get_outputs(bus.values, bus.discrete)
+            for _sweep in order:  # propagates start values through direct feedthrough too
+                for slave in order:
+                    slave.set_inputs(bus.values)
+                    slave.get_outputs(bus.values, bus.discrete)
             recorder.record(t0, bus.values, bus.discrete)
             for k in range(count):
                 time = t0 + k * h

@@ -1,8 +1,8 @@
 """Recording of a co-simulation into FMPy's result format.
 
-Rows are kept in two preallocated 2-D arrays (reals; integers and booleans), one row per
-communication point, and turned at the end into a NumPy structured array whose first field is
-``time`` and whose other fields are named ``component.variable``: the format of
+Each communication point copies the two exchange buses (reals; integers and booleans) into
+preallocated 2-D arrays; at the end the chosen columns become a NumPy structured array whose
+first field is ``time`` and whose other fields are named ``component.variable``: the format of
 :func:`fmpy.simulate_fmu`, which :func:`fmpy.util.write_csv` writes.
 """
 
@@ -17,49 +17,48 @@ _DTYPES = {"Real": np.float64, "Integer": np.int32, "Enumeration": np.int32, "Bo
 
 
 class Recorder:
-    """A table of ``rows`` communication points of real and discrete channels.
+    """A table of ``rows`` communication points of chosen bus columns.
 
     Parameters
     ----------
     rows : int
         Number of communication points to hold (steps + 1).
-    real_names : sequence of str
-        Field names of the real channels, in the order of the real bus.
-    discrete_names : sequence of (str, str)
-        ``(field name, FMI type)`` of the integer and boolean channels, in bus order.
+    real_width, discrete_width : int
+        Lengths of the real and of the discrete (integer, boolean) bus.
+    fields : sequence of (str, str, int)
+        ``(field name, FMI type, bus column)`` of each recorded variable, in result order;
+        a ``"Real"`` reads the real bus, any other type the discrete one.
 
     Examples
     --------
-    >>> rec = Recorder(2, ["a.x"], [("a.n", "Integer")])
-    >>> rec.record(0.0, np.array([1.5]), np.array([3], dtype=np.int32))
-    >>> rec.result().dtype.names, rec.result()["a.x"]
-    (('time', 'a.x', 'a.n'), array([1.5]))
+    >>> rec = Recorder(2, 2, 1, [("a.n", "Integer", 0), ("a.x", "Real", 1)])
+    >>> rec.record(0.0, np.array([9.0, 1.5]), np.array([3], dtype=np.int32))
+    >>> out = rec.result()
+    >>> out.dtype.names, out["a.x"], out["a.n"]
+    (('time', 'a.n', 'a.x'), array([1.5]), array([3], dtype=int32))
     """
 
-    def __init__(self, rows: int, real_names: Sequence[str],
-                 discrete_names: Sequence[tuple[str, str]]):
-        self.real_names = list(real_names)
-        self.discrete = list(discrete_names)
+    def __init__(self, rows: int, real_width: int, discrete_width: int,
+                 fields: Sequence[tuple[str, str, int]]):
+        self.fields = list(fields)
         self.times = np.empty(rows)
-        self.reals = np.empty((rows, len(self.real_names)))
-        self.integers = np.empty((rows, len(self.discrete)), dtype=np.int32)
+        self.reals = np.empty((rows, real_width))
+        self.discretes = np.empty((rows, discrete_width), dtype=np.int32)
         self.count = 0
 
-    def record(self, time: float, reals: np.ndarray, integers: np.ndarray) -> None:
-        """Append one row: ``reals`` and ``integers`` are the buses, copied."""
+    def record(self, time: float, reals: np.ndarray, discretes: np.ndarray) -> None:
+        """Append one row: copies of the buses ``reals`` and ``discretes`` at ``time``."""
         self.times[self.count] = time
         self.reals[self.count] = reals
-        self.integers[self.count] = integers
+        self.discretes[self.count] = discretes
         self.count += 1
 
     def result(self) -> np.ndarray:
         """The rows recorded so far, as a structured array (``time`` first)."""
-        fields = [("time", np.float64)] + [(n, np.float64) for n in self.real_names]
-        fields += [(n, _DTYPES[kind]) for n, kind in self.discrete]
-        out = np.empty(self.count, dtype=fields)
+        dtype = [("time", np.float64)] + [(name, _DTYPES[kind]) for name, kind, _ in self.fields]
+        out = np.empty(self.count, dtype=dtype)
         out["time"] = self.times[: self.count]
-        for j, name in enumerate(self.real_names):
-            out[name] = self.reals[: self.count, j]
-        for j, (name, _kind) in enumerate(self.discrete):
-            out[name] = self.integers[: self.count, j]
+        for name, kind, column in self.fields:
+            table = self.reals if kind == "Real" else self.discretes
+            out[name] = table[: self.count, column]
         return out

@@ -1,8 +1,7 @@
 """Test FMU: direct feedthrough gain, y = g u at every instant (declared in ModelStructure)."""
 
-from pythonfmu import Fmi2Causality, Fmi2Variability, Real
-
 from _structure import DeclaredSlave
+from pythonfmu import Fmi2Causality, Fmi2Variability, Real
 
 
 class Feedthrough(DeclaredSlave):

@@ -1,8 +1,7 @@
 """Test FMU: sampled gain, y(t + h) = g u(t): no direct feedthrough."""
 
-from pythonfmu import Fmi2Causality, Fmi2Variability, Real
-
 from _structure import DeclaredSlave
+from pythonfmu import Fmi2Causality, Fmi2Variability, Real
 
 
 class Gain(DeclaredSlave):

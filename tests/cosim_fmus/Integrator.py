@@ -1,8 +1,7 @@
 """Test FMU: x(t + h) = x(t) + k h u(t), with x(0) = x0; fails on a step at t >= fail_time."""
 
-from pythonfmu import Fmi2Causality, Fmi2Variability, Real
-
 from _structure import DeclaredSlave
+from pythonfmu import Fmi2Causality, Fmi2Variability, Real
 
 
 class Integrator(DeclaredSlave):

@@ -1,0 +1,275 @@
+"""The master algorithm on small PythonFMU test FMUs (built once per session, run by FMPy).
+
+The FMUs (``tests/cosim_fmus``): ``Integrator`` x(t+h) = x(t) + k h u(t); ``Gain`` sampled,
+y(t+h) = g u(t); ``Feedthrough`` y = g u at every instant (declared in its ModelStructure).
+"""
+
+from __future__ import annotations
+
+import tempfile
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy.util import read_csv, write_csv
+from pythonfmu import FmuBuilder
+
+from pan_fmu.cosim import (
+    AlgebraicLoopError,
+    Component,
+    Connection,
+    CosimError,
+    System,
+    pack_ssp,
+    read_ssp,
+    simulate,
+)
+from pan_fmu.cosim.archive import check_members, unpacked
+
+SOURCES = Path(__file__).parent / "cosim_fmus"
+H = 0.1
+
+
+@pytest.fixture(scope="session")
+def fmus(tmp_path_factory) -> dict[str, Path]:
+    """The test FMUs, built with PythonFMU into a session folder."""
+    folder = tmp_path_factory.mktemp("cosim_fmus")
+    return {
+        name: FmuBuilder.build_FMU(SOURCES / f"{name}.py", dest=folder,
+                                   project_files=[SOURCES / "_structure.py"])
+        for name in ("Integrator", "Gain", "Feedthrough")
+    }
+
+
+def loop(fmus, x0=2.0, g=-0.5, fail_time=1e30, stop=1.0) -> System:
+    """Integrator and sampled gain in a feedback loop."""
+    return System(
+        "loop",
+        (Component("integ", fmus["Integrator"], {"x0": x0, "k": 1.0, "fail_time": fail_time}),
+         Component("gain", fmus["Gain"], {"g": g})),
+        (Connection("integ", "x", "gain", "u"), Connection("gain", "y", "integ", "u")),
+        stop_time=stop, step_size=H,
+    )
+
+
+def chain(fmus, kind="Gain", reverse=False) -> System:
+    """A ramp (integrator with u = 1, unconnected) feeding two gains in series."""
+    components = [Component("ramp", fmus["Integrator"], {"u": 1.0, "x0": 0.5}),
+                  Component("g1", fmus[kind], {"g": 2.0}),
+                  Component("g2", fmus[kind], {"g": -3.0})]
+    return System(
+        "chain", tuple(reversed(components)) if reverse else tuple(components),
+        (Connection("ramp", "x", "g1", "u"), Connection("g1", "y", "g2", "u")),
+        stop_time=1.0, step_size=H,
+    )
+
+
+def reference_loop(x0, g, steps, gauss_seidel):
+    """The two recurrences of the loop, computed directly."""
+    x, y = [x0], [0.0]
+    for _ in range(steps):
+        x.append(x[-1] + H * y[-1])
+        y.append(g * (x[-1] if gauss_seidel else x[-2]))
+    return np.array(x), np.array(y)
+
+
+@pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
+def test_loop_follows_the_recurrence_of_its_algorithm(fmus, algorithm):
+    result = simulate(loop(fmus), algorithm=algorithm)
+    x, y = reference_loop(2.0, -0.5, 10, algorithm == "gauss-seidel")
+    assert result.dtype.names == ("time", "integ.x", "gain.y")
+    np.testing.assert_array_equal(result["time"], np.arange(11) * H)
+    np.testing.assert_allclose(result["integ.x"], x, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(result["gain.y"], y, rtol=0, atol=1e-15)
+
+
+def test_jacobi_delays_each_link_by_one_step(fmus):
+    jacobi = simulate(chain(fmus), algorithm="jacobi")
+    seidel = simulate(chain(fmus), algorithm="gauss-seidel")
+    np.testing.assert_array_equal(jacobi["ramp.x"], seidel["ramp.x"])
+    # from the first step on, Jacobi's row k + d equals Gauss-Seidel's row k, d links downstream
+    np.testing.assert_array_equal(jacobi["g1.y"][2:], seidel["g1.y"][1:-1])
+    np.testing.assert_array_equal(jacobi["g2.y"][3:], seidel["g2.y"][1:-2])
+    np.testing.assert_allclose(seidel["g2.y"][1:], -6.0 * seidel["ramp.x"][1:], atol=1e-14)
+    np.testing.assert_array_equal(jacobi["g2.y"][:2], [0.0, 0.0])
+
+
+def test_gauss_seidel_orders_feedthrough_from_the_graph(fmus):
+    result = simulate(chain(fmus, "Feedthrough", reverse=True), algorithm="gauss-seidel")
+    np.testing.assert_allclose(result["g2.y"], -6.0 * result["ramp.x"], atol=1e-14)
+
+
+def test_direct_feedthrough_loop_is_named(fmus):
+    system = System(
+        "algebraic",
+        (Component("a", fmus["Feedthrough"]), Component("b", fmus["Feedthrough"])),
+        (Connection("a", "y", "b", "u"), Connection("b", "y", "a", "u")),
+        stop_time=1.0, step_size=H,
+    )
+    with pytest.raises(AlgebraicLoopError, match=r"a\.y -> b\.u.*b\.y -> a\.u|b\.y -> a\.u.*a"):
+        simulate(system, algorithm="gauss-seidel")
+    assert len(simulate(system, algorithm="jacobi")) == 11
+
+
+def test_failing_fmu_names_itself_the_call_and_the_time_and_keeps_the_rows(fmus):
+    with pytest.raises(CosimError) as caught:
+        simulate(loop(fmus, fail_time=0.45))
+    error = caught.value
+    assert (error.component, error.call) == ("integ", "fmi2DoStep")
+    assert error.time == pytest.approx(0.5)
+    assert "'integ'" in str(error) and "fmi2DoStep" in str(error) and "t = 0.5" in str(error)
+    assert "refusing to step" in str(error)
+    x, _ = reference_loop(2.0, -0.5, 5, False)
+    np.testing.assert_allclose(error.result["integ.x"], x, atol=1e-15)
+
+
+def test_ssp_round_trip_keeps_structure_parameters_and_experiment(fmus, tmp_path):
+    system = loop(fmus, x0=0.123456789012345678, g=-1.0 / 3.0)
+    ssp = pack_ssp(system, tmp_path / "loop.ssp")
+    with unpacked(ssp) as folder:
+        read = read_ssp(ssp, folder)
+    assert [c.name for c in read.components] == ["integ", "gain"]
+    assert read.connections == system.connections
+    assert (read.start_time, read.stop_time, read.step_size) == (0.0, 1.0, H)
+    for original, copy in zip(system.components, read.components, strict=True):
+        assert copy.parameters == original.parameters
+    np.testing.assert_array_equal(simulate(ssp).tolist(), simulate(system).tolist())
+
+
+def test_result_is_fmpy_format_for_write_csv(fmus, tmp_path):
+    result = simulate(loop(fmus), record=["gain.y", "integ.x", "integ.k"])
+    write_csv(tmp_path / "out.csv", result)
+    back = read_csv(tmp_path / "out.csv")
+    assert back.dtype.names == ("time", "gain.y", "integ.x", "integ.k")
+    for name in back.dtype.names:
+        np.testing.assert_allclose(back[name], result[name], rtol=1e-15)
+
+
+def test_fmus_are_unpacked_apart_and_removed(fmus, monkeypatch, tmp_path):
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    ssp = pack_ssp(loop(fmus), tmp_path / "keep" / "loop.ssp")
+    simulate(ssp)
+    with pytest.raises(CosimError):
+        simulate(loop(fmus, fail_time=0.0))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["keep"]
+
+
+def _rewrite(ssp: Path, out: Path, drop: str | None = None, replace=(b"", b"")) -> Path:
+    with zipfile.ZipFile(ssp) as src, zipfile.ZipFile(out, "w") as dst:
+        for name in src.namelist():
+            if name != drop:
+                dst.writestr(name, src.read(name).replace(*replace))
+    return out
+
+
+def test_missing_fmu_is_named(fmus, tmp_path):
+    ssp = pack_ssp(loop(fmus), tmp_path / "loop.ssp")
+    broken = _rewrite(ssp, tmp_path / "missing.ssp", drop="resources/gain.fmu")
+    with pytest.raises(ValueError, match=r"'gain'.*missing source 'resources/gain.fmu'"):
+        simulate(broken)
+
+
+def test_broken_connection_is_named(fmus, tmp_path):
+    ssp = pack_ssp(loop(fmus), tmp_path / "loop.ssp")
+    broken = _rewrite(ssp, tmp_path / "broken.ssp",
+                      replace=(b'startConnector="y"', b'startConnector="z"'))
+    with pytest.raises(ValueError, match=r"gain\.z -> integ\.u"):
+        simulate(broken)
+    system = loop(fmus)
+    wrong = System("wrong", system.components, (Connection("gain", "z", "integ", "u"),),
+                   stop_time=1.0, step_size=H)
+    with pytest.raises(ValueError, match=r"'gain' has no variable 'z'"):
+        simulate(wrong)
+    with pytest.raises(ValueError, match="unknown component 'nobody'"):
+        System("x", system.components, (Connection("nobody", "y", "integ", "u"),))
+    backwards = System("b", system.components, (Connection("integ", "u", "gain", "u"),),
+                       stop_time=1.0, step_size=H)
+    with pytest.raises(ValueError, match="from an output to an input"):
+        simulate(backwards)
+
+
+@pytest.mark.parametrize("member", ["../evil.txt", "resources/../../evil.txt", "/abs/evil.txt"])
+def test_malicious_archive_is_refused_before_anything_is_written(fmus, tmp_path, member):
+    ssp = pack_ssp(loop(fmus), tmp_path / "loop.ssp")
+    evil = tmp_path / "sub" / "evil.ssp"
+    evil.parent.mkdir()
+    _rewrite(ssp, evil)
+    with zipfile.ZipFile(evil, "a") as zf:
+        zf.writestr(member, "payload")
+    with pytest.raises(ValueError, match="would land outside its folder"):
+        simulate(evil)
+    assert not list(tmp_path.rglob("evil.txt"))
+
+
+def test_malicious_fmu_inside_a_clean_ssp_is_refused(fmus, tmp_path):
+    bad_fmu = tmp_path / "bad.fmu"
+    _rewrite(fmus["Gain"], bad_fmu)
+    with zipfile.ZipFile(bad_fmu, "a") as zf:
+        zf.writestr("../../evil.txt", "payload")
+    system = loop(fmus)
+    bad = System("bad", (system.components[0], Component("gain", bad_fmu, {"g": -0.5})),
+                 system.connections, stop_time=1.0, step_size=H)
+    with pytest.raises(ValueError, match="would land outside its folder"):
+        simulate(bad)
+    with pytest.raises(ValueError, match="not a readable ZIP"):
+        check_members(tmp_path / "nothing.ssp")
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [({"algorithm": "newton"}, "algorithm must be one of"),
+     ({"step_size": 0.0}, "step_size must be a positive"),
+     ({"step_size": float("nan")}, "step_size must be a positive"),
+     ({"stop_time": 0.95}, "not a whole number of steps"),
+     ({"stop_time": -1.0}, "stop_time must be finite and after"),
+     ({"record": ["integ.nothing"]}, "'integ' has no variable 'nothing'"),
+     ({"record": ["nobody.x"]}, "names no component")],
+)
+def test_bad_arguments_are_named(fmus, kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        simulate(loop(fmus), **kwargs)
+
+
+def test_unknown_parameter_is_named(fmus):
+    system = loop(fmus)
+    bad = System("p", (Component("integ", fmus["Integrator"], {"gain": 1.0}),
+                       system.components[1]), system.connections, stop_time=1.0, step_size=H)
+    with pytest.raises(ValueError, match="parameters: component 'integ' has no variable 'gain'"):
+        simulate(bad)
+
+
+def test_libcosim_runs_the_same_ssp_as_jacobi(fmus, tmp_path):
+    from pan_fmu.cosim.libcosim import simulate_libcosim
+
+    ssp = pack_ssp(chain(fmus), tmp_path / "chain.ssp")
+    ours = simulate(ssp, algorithm="jacobi")
+    theirs = simulate_libcosim(ssp)
+    assert theirs.dtype.names == ours.dtype.names
+    for name in ours.dtype.names:
+        np.testing.assert_allclose(theirs[name], ours[name], rtol=0, atol=1e-12)
+    assert np.abs(ours["g2.y"]).max() > 1.0
+
+
+def test_fmpy_simulate_ssp_runs_the_archive_with_its_known_differences(fmus, tmp_path):
+    """FMPy's simulate_ssp (it fails on unconnected inputs, so: the loop) reads our archive.
+
+    It ignores the SSD's parameter values (given here as its ``parameter_set``), starts every
+    connector at 0 instead of exchanging start values, and stamps each row with the time at the
+    start of the step. In this loop its first step (u = 0, so x stays x0) leaves the state our
+    initial exchange starts from, so its row k equals our row k. (It adds up ``time += h``,
+    so 0.1 s steps reach 1.0 s after eleven rows, not ten.)
+    """
+    from fmpy.ssp.simulation import simulate_ssp
+    from fmpy.ssp.ssd import Parameter, ParameterSet
+
+    system = loop(fmus)
+    ssp = pack_ssp(system, tmp_path / "loop.ssp")
+    parameters = ParameterSet(parameters=[
+        Parameter(name=f"{c.name}.{n}", type="Real", value=repr(v))
+        for c in system.components for n, v in c.parameters.items()])
+    theirs = simulate_ssp(str(ssp), stop_time=1.0, step_size=H, parameter_set=parameters)
+    ours = simulate(ssp, algorithm="jacobi")
+    assert len(theirs) == len(ours) == 11
+    for name in ("integ.x", "gain.y"):
+        np.testing.assert_allclose(theirs[name][:10], ours[name][:10], rtol=0, atol=1e-14)
