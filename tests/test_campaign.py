@@ -209,13 +209,21 @@ ROWS = [
 
 def test_distribution_table_counts_and_quantiles():
     table = distribution_table(ROWS, [Headline("iae", "IAE", "m s")]).splitlines()
-    assert table[2].startswith("| pan | 6 | 1 | 2 | 4.6 | 5 |")
-    assert table[3].startswith("| pinv | 6 | 1 | 4 | 9.2 | 10 |")
+    assert table[0] == "| metric | pan | pinv |"
+    assert table[2:] == ["| runs | 6 | 6 |", "| failed | 1 | 1 |",
+                         "| IAE [m s] | 2 / 5 / 5 | 4 / 10 / 10 |"]
+
+
+def test_an_infinite_time_stays_infinite_in_the_table():
+    rows = [{**ROWS[0], "iae": "inf"}, {**ROWS[2], "iae": "1"}, {**ROWS[4], "iae": "inf"}]
+    assert distribution_table(rows, [Headline("iae", "IAE", "s")]).endswith(
+        "| IAE [s] | inf / inf / inf |")
 
 
 def test_worst_cases_and_the_command_that_reproduces_them():
     worst = worst_cases(ROWS, Headline("iae", "IAE", "m s"), count=2)
     assert [r["run_id"] for r in worst] == ["00005-pinv", "00004-pinv"]
+    assert len(worst_cases(ROWS, Headline("iae", "IAE", "m s"), count=20)) == 8  # 0 is no case
     cmd = reproduce_command(worst[0], 100.0, "jacobi", False, 0.05)
     assert cmd == ("pan-fmu run vessel --allocator pinv --seed 5 --stop-time 100 "
                    "--algorithm jacobi --no-adapt --excitation 0.05 --fault 6:loss:0.5@61.3 "

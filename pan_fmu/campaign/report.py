@@ -38,30 +38,39 @@ def allocators_of(rows: Sequence[dict[str, str]]) -> list[str]:
     return list(dict.fromkeys(r["allocator"] for r in rows))
 
 
+def _stats(values: np.ndarray) -> str:
+    """``median / p90 / max`` of ``values`` (order statistics: an ``inf`` stays ``inf``)."""
+    if values.size == 0:
+        return "-"
+    q = np.quantile(values, QUANTILES, method="inverted_cdf")
+    return " / ".join(f"{x:.4g}" for x in (*q, values.max()))
+
+
 def distribution_table(rows: Sequence[dict[str, str]], headlines: Sequence[Headline]) -> str:
-    """Markdown table: per allocator and metric, runs, median, p90 and max over the ok runs.
+    """Markdown table: per metric (rows) and allocator (columns), median / p90 / max of the ok
+    runs; the first rows count the runs and the failed runs.
 
     Examples
     --------
     >>> rows = [{"allocator": "pan", "status": "ok", "iae": "1.0"},
+    ...         {"allocator": "pan", "status": "ok", "iae": "3.0"},
     ...         {"allocator": "pan", "status": "failed", "iae": ""}]
     >>> print(distribution_table(rows, [Headline("iae", "IAE", "m s")]))
-    | allocator | runs | failed | IAE [m s] median | p90 | max |
-    | --- | ---: | ---: | ---: | ---: | ---: |
-    | pan | 2 | 1 | 1 | 1 | 1 |
+    | metric | pan |
+    | --- | ---: |
+    | runs | 3 |
+    | failed | 1 |
+    | IAE [m s] | 1 / 3 / 3 |
     """
-    head = ["allocator", "runs", "failed"]
+    allocs = allocators_of(rows)
+    mine = {a: [r for r in rows if r["allocator"] == a] for a in allocs}
+    lines = ["| metric | " + " | ".join(allocs) + " |", "| --- |" + " ---: |" * len(allocs),
+             "| runs | " + " | ".join(str(len(mine[a])) for a in allocs) + " |",
+             "| failed | " + " | ".join(str(sum(r["status"] != "ok" for r in mine[a]))
+                                       for a in allocs) + " |"]
     for h in headlines:
-        head += [f"{h.label} [{h.unit}] median", "p90", "max"]
-    lines = ["| " + " | ".join(head) + " |", "| --- |" + " ---: |" * (len(head) - 1)]
-    for alloc in allocators_of(rows):
-        mine = [r for r in rows if r["allocator"] == alloc]
-        cells = [alloc, str(len(mine)), str(sum(r["status"] != "ok" for r in mine))]
-        for h in headlines:
-            v = _values(rows, alloc, h.column)
-            stats = (*np.quantile(v, QUANTILES), v.max()) if v.size else (np.nan,) * 3
-            cells += [f"{s:.4g}" for s in stats]
-        lines.append("| " + " | ".join(cells) + " |")
+        cells = [_stats(_values(rows, a, h.column)) for a in allocs]
+        lines.append(f"| {h.label} [{h.unit}] | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -93,8 +102,9 @@ def reproduce_command(row: dict[str, str], stop_time: float, algorithm: str, ada
 
 def worst_cases(rows: Sequence[dict[str, str]], headline: Headline,
                 count: int = 3) -> list[dict[str, str]]:
-    """The ``count`` ok runs with the largest value of ``headline``, worst first."""
-    ok = [r for r in rows if r["status"] == "ok" and r.get(headline.column, "") != ""]
+    """The ``count`` ok runs with the largest value (> 0) of ``headline``, worst first."""
+    ok = [r for r in rows if r["status"] == "ok" and r.get(headline.column, "") != ""
+          and float(r[headline.column]) > 0]
     return sorted(ok, key=lambda r: (-float(r[headline.column]), r["run_id"]))[:count]
 
 
@@ -147,15 +157,18 @@ def write_report(rows: Sequence[dict[str, str]], headlines: Sequence[Headline], 
     plot_distributions(rows, headlines, out_dir / FIGURE)
     failed = [r for r in rows if r["status"] != "ok"]
     parts = [f"# {title}", "",
-             f"{len(rows)} runs, {len(rows) - len(failed)} ok, {len(failed)} failed "
-             "(each over the ok runs of that allocator).", "",
+             f"{len(rows)} runs, {len(rows) - len(failed)} ok, {len(failed)} failed. Each cell: "
+             "median / p90 / max over the ok runs of that allocator; a time of `inf` is a "
+             "fault never recovered from (never identified) before the end of its window.", "",
              distribution_table(rows, headlines), "", f"![distributions]({FIGURE})", "",
              "## Worst cases", ""]
     for h in headlines:
         parts.append(f"### {h.label}")
+        worst = worst_cases(rows, h)
+        parts += [] if worst else ["none above 0"]
         parts += [f"- `{r['run_id']}`: {float(r[h.column]):.4g} {h.unit}, faults "
                   f"`{r['faults'] or 'none'}`\n  `{reproduce_command(r, **rerun)}`"
-                  for r in worst_cases(rows, h)]
+                  for r in worst]
         parts.append("")
     parts += ["## Failed runs", ""]
     parts += [f"- `{r['run_id']}` ({r['status']}): {r['error']}\n  "

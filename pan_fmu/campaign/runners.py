@@ -156,15 +156,32 @@ class CosimRunner(Runner):
     ssp: bytes = field(default=b"", repr=False)
 
     def simulate(self, spec: RunSpec, scenario: Any) -> np.ndarray:
+        from pan_fmu.campaign.parameters import run_parameters
         from pan_fmu.cosim import simulate
-        from pan_fmu.experiment_parameters import fmu_parameters
 
         system = _unpack(self.ssp)
-        overrides = fmu_parameters(scenario, spec.allocator, spec.algorithm)
+        overrides = run_parameters(scenario, spec.allocator, spec.algorithm)
         components = tuple(replace(c, parameters={**c.parameters, **overrides.get(c.name, {})})
                            for c in system.components)
         return simulate(replace(system, components=components), stop_time=spec.stop_time,
                         algorithm=spec.algorithm)
+
+
+def scenario_archive(scenario: str) -> Path:
+    """The scenario's ``build/<scenario>.ssp``, built by ``python build_fmu.py`` (``make build``).
+
+    Raises
+    ------
+    FileNotFoundError
+        If it has not been built, saying how to build it.
+    """
+    from pan_fmu.build import ROOT
+
+    path = ROOT / "build" / f"{scenario}.ssp"
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} is missing: build the FMUs and SSPs first "
+                                "(`make build`, i.e. `python build_fmu.py`)")
+    return path
 
 
 def make_runner(config: CampaignConfig) -> Runner:
@@ -174,6 +191,4 @@ def make_runner(config: CampaignConfig) -> Runner:
     names, heads = metric_names(config.scenario), headlines(config.scenario)
     if config.runner == "loop":
         return LoopRunner(names, heads)
-    from pan_fmu.build import ssp_path
-
-    return CosimRunner(names, heads, ssp=ssp_path(config.scenario).read_bytes())
+    return CosimRunner(names, heads, ssp=scenario_archive(config.scenario).read_bytes())

@@ -73,11 +73,12 @@ def error_text(exc: BaseException) -> str:
 
 
 def _checked(metrics: dict[str, float]) -> dict[str, float]:
-    """Return ``metrics`` as floats; a non-finite value is an error of the run, not a number."""
+    """Return ``metrics`` as floats; NaN is an error of the run, not a number (``inf`` is a
+    valid value, e.g. a recovery time of a run that never recovered)."""
     out = {str(k): float(v) for k, v in metrics.items()}
-    bad = [k for k, v in out.items() if not math.isfinite(v)]
+    bad = [k for k, v in out.items() if math.isnan(v)]
     if bad:
-        raise ValueError(f"metric {bad[0]} is not finite ({out[bad[0]]})")
+        raise ValueError(f"metric {bad[0]} is NaN")
     return out
 
 
