@@ -36,8 +36,8 @@ from matplotlib.figure import Figure
 Results = Mapping[str, np.ndarray]
 #: A curve: its values at the result's time points and its Line2D keyword arguments.
 Curve = tuple[np.ndarray, dict]
-#: A reference signal: time points (N,) -> values (N,) or (N, k).
-Reference = Callable[[np.ndarray], np.ndarray]
+#: A reference signal: time (s) -> its value, a float or an array of k values.
+Reference = Callable[[float], float | np.ndarray]
 
 _REFERENCE_STYLE = {"color": "k", "linestyle": "--", "linewidth": 1.0}
 _BOUND_STYLE = {"color": "tab:red", "linestyle": ":", "linewidth": 1.0}
@@ -148,7 +148,7 @@ def _reference(reference: Reference | None, column: int | None = None,
         return []
 
     def curve(result: np.ndarray) -> Curve:
-        values = np.asarray(reference(result["time"]), dtype=float)
+        values = np.array([reference(t) for t in result["time"]], dtype=float)
         return (values if column is None else values[:, column]), {"label": label,
                                                                      **_REFERENCE_STYLE}
     return [curve]
@@ -174,7 +174,7 @@ def scalar_state_figure(results: Results, umin: Sequence[float], umax: Sequence[
     umin, umax : sequence of float
         The actuator bounds, drawn as horizontal lines.
     reference : callable, optional
-        ``reference(t) -> r(t)``, drawn dashed with x.
+        ``reference(t) -> r(t)`` at one time ``t``, drawn dashed with x.
     events : sequence of float, optional
         Fault times (s), drawn as vertical lines.
     title : str, optional
@@ -231,7 +231,7 @@ def position_figure(results: Results, reference: Reference | None = None,
     results : mapping of str to structured array
         Allocator name -> result with ``plant.eta[k]``, k = 1..3 (bis units).
     reference : callable, optional
-        ``reference(t) -> eta_d(t)`` of shape (N, 3), drawn dashed.
+        ``reference(t) -> eta_d(t)``, 3 values at one time ``t``, drawn dashed.
     events : sequence of float, optional
         Fault times (s).
     title : str, optional

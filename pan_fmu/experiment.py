@@ -1,0 +1,632 @@
+"""What the user runs: one scenario with one allocator, every allocator side by side, the demo.
+
+Every run goes through the FMUs built by ``pan-fmu build`` (``build/fmus/``, gathered in the
+scenario archives ``build/scalar.ssp`` and ``build/vessel.ssp``) and through our master
+:func:`pan_fmu.cosim.simulate`, never around them. The user's choices become FMU parameters
+(allocator ``method``, ``adaptive``, ``excitation``; plant ``seed``) or master arguments
+(``stop_time``, ``algorithm``), set on the system read from the archive.
+
+* :func:`run_experiment` (``pan-fmu run``): ``result.csv`` (FMPy's CSV), ``report.md`` (the
+  metrics of SPEC.md section 7, from :mod:`pan_fmu.metrics`) and the scenario's figures.
+* :func:`compare` (``pan-fmu compare``): every allocator on the same seed, the paper's figures
+  side by side (scalar plant: Figures 8-11, without and with the excitation; vessel: Figures
+  13-15) and one table of metrics.
+* ``pan-fmu demo`` (what ``make demo`` runs): build, compare vessel, compare scalar, bench.
+
+The master runs Gauss-Seidel by default: it is the paper's discrete loop
+``u(t_k) = allocator(controller(x(t_k)))`` with no extra delay (README "Timing convention");
+``--algorithm jacobi`` gives libcosim's ordering, one step of delay per link.
+
+Examples
+--------
+>>> settings = RunSettings("vessel", "qp", seed=3, stop_time=27.85)
+>>> settings.parameters()["allocator"]["method"]
+'qp'
+>>> RunSettings("scalar", "lp")
+Traceback (most recent call last):
+...
+ValueError: allocator must be one of pan, pinv, rpi, direct, qp, not 'lp'
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import dataclasses
+import io
+import math
+import sys
+import threading
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from fmpy.util import write_csv
+from tqdm import tqdm
+
+from pan_fmu import figures
+from pan_fmu.adaptive import MEASUREMENT_DELAY
+from pan_fmu.report import write_report
+from pan_fmu.scenarios import SCENARIOS
+
+ALLOCATORS = ("pan", "pinv", "rpi", "direct", "qp")
+ALGORITHMS = ("gauss-seidel", "jacobi")
+BUILD_DIR = Path("build")
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """One co-simulation: a scenario, an allocator and the user's options.
+
+    Parameters
+    ----------
+    scenario : {"scalar", "vessel"}
+        The paper's example 4.1 or 4.2.
+    allocator : {"pan", "pinv", "rpi", "direct", "qp"}
+        The allocation method of the allocator FMU.
+    adaptive : bool, optional
+        RLS estimation of the effectiveness on (default) or off (the allocator then assumes
+        W = I throughout).
+    excitation : float, optional
+        Amplitude of the null-space excitation; default the scenario's; 0 turns it off.
+    seed : int, optional
+        Seed of the ocean current's noise (vessel; the scalar scenario has no noise).
+    stop_time : float, optional
+        End of the run (s); default the scenario's (500 s scalar, 557 s vessel). It is rounded
+        to a whole number of communication steps.
+    algorithm : {"gauss-seidel", "jacobi"}, optional
+        The master's ordering of the FMUs in a step.
+    """
+
+    scenario: str
+    allocator: str = "pan"
+    adaptive: bool = True
+    excitation: float | None = None
+    seed: int = 0
+    stop_time: float | None = None
+    algorithm: str = "gauss-seidel"
+
+    def __post_init__(self) -> None:
+        _check_choice("scenario", self.scenario, tuple(SCENARIOS))
+        _check_choice("allocator", self.allocator, ALLOCATORS)
+        _check_choice("algorithm", self.algorithm, ALGORITHMS)
+        if self.excitation is not None and not (math.isfinite(self.excitation)
+                                                and self.excitation >= 0):
+            raise ValueError(f"excitation must be a finite number >= 0, not {self.excitation!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"seed must be an integer >= 0, not {self.seed!r}")
+        if self.stop_time is not None and not (math.isfinite(self.stop_time)
+                                               and self.stop_time > 0):
+            raise ValueError(f"stop_time must be a finite number > 0 (s), not {self.stop_time!r}")
+
+    @property
+    def model(self):
+        """The library's scenario with these settings (reference, bounds, faults, metrics)."""
+        base = SCENARIOS[self.scenario]()
+        changes: dict[str, object] = {"adaptive": self.adaptive,
+                                      "stop_time": self.steps * base.step}
+        if self.excitation is not None:
+            changes["excitation"] = self.excitation
+        if "seed" in {f.name for f in dataclasses.fields(base)}:
+            changes["seed"] = self.seed
+        return base.replace(**changes)
+
+    @property
+    def steps(self) -> int:
+        """Number of communication steps of the run (at least one)."""
+        base = SCENARIOS[self.scenario]()
+        stop = base.stop_time if self.stop_time is None else self.stop_time
+        return max(1, round(stop / base.step))
+
+    def parameters(self) -> dict[str, dict[str, object]]:
+        """FMU parameter values these settings give, by component then variable."""
+        model = self.model
+        parameters: dict[str, dict[str, object]] = {
+            "allocator": {"method": self.allocator, "adaptive": self.adaptive,
+                          "excitation": float(model.excitation),
+                          "measurement_delay": MEASUREMENT_DELAY[self.algorithm]},
+        }
+        if self.scenario == "vessel":
+            parameters["plant"] = {"seed": self.seed}
+        return parameters
+
+    def describe(self) -> dict[str, object]:
+        """The settings as a table for the report."""
+        model = self.model
+        return {"scenario": self.scenario, "allocator": self.allocator,
+                "adaptive (RLS)": self.adaptive, "excitation": float(model.excitation),
+                "seed": self.seed if self.scenario == "vessel" else "- (no noise)",
+                "stop time [s]": round(model.stop_time, 9), "step [s]": model.step,
+                "algorithm": self.algorithm}
+
+
+def _check_choice(name: str, value: object, choices: Sequence[str]) -> None:
+    if value not in choices:
+        raise ValueError(f"{name} must be one of {', '.join(choices)}, not {value!r}")
+
+
+def simulate_run(settings: RunSettings, build_dir: str | Path = BUILD_DIR) -> np.ndarray:
+    """Co-simulate one run through the scenario's FMUs and our master.
+
+    Parameters
+    ----------
+    settings : RunSettings
+        What to run.
+    build_dir : str or Path, optional
+        Where ``pan-fmu build`` left ``scalar.ssp`` and ``vessel.ssp``.
+
+    Returns
+    -------
+    numpy.ndarray
+        FMPy's result format, one row per communication point, every output of every FMU.
+
+    Raises
+    ------
+    FileNotFoundError
+        If the scenario's archive is missing (``pan-fmu build`` not run).
+    ValueError
+        If the archive or a parameter is invalid (from :func:`pan_fmu.cosim.simulate`).
+    pan_fmu.cosim.CosimError
+        If an FMU fails; it carries the rows recorded until then.
+    """
+    from pan_fmu.cosim import read_ssp, simulate
+    from pan_fmu.cosim.archive import unpacked
+
+    ssp = Path(build_dir) / f"{settings.scenario}.ssp"
+    if not ssp.is_file():
+        raise FileNotFoundError(f"{ssp} not found: run `pan-fmu build` first")
+    with unpacked(ssp, prefix="pan_fmu_run_") as folder:
+        system = _with_parameters(read_ssp(ssp, folder), settings.parameters())
+        return simulate(system, stop_time=settings.model.stop_time, algorithm=settings.algorithm)
+
+
+def _with_parameters(system, parameters: Mapping[str, Mapping[str, object]]):
+    """The system with some components' parameter values changed."""
+    components = tuple(
+        dataclasses.replace(c, parameters={**c.parameters, **parameters.get(c.name, {})})
+        for c in system.components
+    )
+    return dataclasses.replace(system, components=components)
+
+
+def run_metrics(result: np.ndarray, settings: RunSettings) -> dict[str, object]:
+    """The metrics of SPEC.md section 7 for one result (computed by :mod:`pan_fmu.metrics`)."""
+    from pan_fmu import metrics
+
+    return dict(metrics.summarize(result, settings.model))
+
+
+def _scalar_states(results, model):
+    return figures.scalar_state_figure(results, [model.umin], [model.umax], model.reference,
+                                       model.faults.times)
+
+
+def _estimates(results, model):
+    return figures.estimate_figure(results, model.faults.times)
+
+
+def _positions(results, model):
+    return figures.position_figure(results, model.reference, model.faults.times)
+
+
+def _thrusts(results, model):
+    m = model.B_matrix.shape[1]
+    return figures.thrust_figure(results, [model.umin] * m, [model.umax] * m, model.faults.times)
+
+
+def _virtual_controls(results, model):
+    return figures.virtual_control_figure(results, model.B_matrix, model.faults.times)
+
+
+#: scenario -> figure name -> ``draw(results, model) -> Figure``
+FIGURES: dict[str, dict[str, Callable]] = {
+    "scalar": {"states": _scalar_states, "estimates": _estimates},
+    "vessel": {"positions": _positions, "thrusts": _thrusts,
+               "virtual_controls": _virtual_controls, "estimates": _estimates},
+}
+
+#: (scenario, excitation on) -> figure name -> the paper's figure it reproduces
+PAPER_FIGURES: dict[tuple[str, bool], dict[str, str]] = {
+    ("scalar", False): {"states": "fig08", "estimates": "fig09"},
+    ("scalar", True): {"states": "fig11", "estimates": "fig10"},
+    ("vessel", False): {"positions": "fig13", "thrusts": "fig14", "virtual_controls": "fig15"},
+    ("vessel", True): {"positions": "fig13", "thrusts": "fig14", "virtual_controls": "fig15"},
+}
+
+
+def write_figures(results: Mapping[str, np.ndarray], settings: RunSettings, out: Path,
+                  prefix: Mapping[str, str] | None = None) -> list[Path]:
+    """Draw and save the scenario's figures of ``results`` (label -> result) into ``out``.
+
+    Parameters
+    ----------
+    results : mapping of str to structured array
+        Column label (allocator) -> result.
+    settings : RunSettings
+        The settings the runs share (scenario, excitation...).
+    out : Path
+        The folder of the PNG files.
+    prefix : mapping of str to str, optional
+        Figure name -> prefix of its file name (e.g. the paper's figure number).
+
+    Returns
+    -------
+    list of Path
+        The files written, ``[<prefix>_]<name>.png``.
+    """
+    prefix = prefix or {}
+    model = settings.model
+    return [figures.save(draw(results, model),
+                         out / "_".join(filter(None, (prefix.get(name), name + ".png"))))
+            for name, draw in FIGURES[settings.scenario].items()]
+
+
+@contextlib.contextmanager
+def _heartbeat(bar: tqdm, every: float = 1.0) -> Iterator[None]:
+    """Refresh ``bar`` every ``every`` seconds while the block runs (its elapsed time ticks)."""
+    stop = threading.Event()
+
+    def beat() -> None:
+        while not stop.wait(every):
+            bar.refresh()
+
+    thread = threading.Thread(target=beat, daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        thread.join()
+
+
+def _progress(total: int, desc: str) -> tqdm:
+    return tqdm(total=total, desc=desc, unit="run", file=sys.stderr, dynamic_ncols=True,
+                bar_format="{desc}: {n_fmt}/{total_fmt} runs |{bar}| {elapsed} {postfix}")
+
+
+def simulate_runs(runs: Mapping[str, RunSettings], build_dir: str | Path = BUILD_DIR,
+                  desc: str = "co-simulating") -> dict[str, np.ndarray]:
+    """Co-simulate several runs one after the other, with a progress bar.
+
+    Parameters
+    ----------
+    runs : mapping of str to RunSettings
+        Label -> settings.
+    build_dir : str or Path, optional
+        Where the scenario archives are.
+    desc : str, optional
+        Title of the progress bar.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        Label -> result, in the order of ``runs``.
+    """
+    results: dict[str, np.ndarray] = {}
+    with _progress(len(runs), desc) as bar, _heartbeat(bar):
+        for label, settings in runs.items():
+            bar.set_postfix_str(label)
+            results[label] = simulate_run(settings, build_dir)
+            bar.update()
+    return results
+
+
+METRICS_NOTE = (
+    "Metrics (SPEC.md section 7, computed by `pan_fmu.metrics`): tracking IAE per axis, time to "
+    "recover after each fault, bound violations of u, estimation error of w, allocation error "
+    "||v - B W u|| (W the plant's true effectiveness, which nothing in the control chain reads)."
+)
+
+
+def run_experiment(settings: RunSettings, out: str | Path,
+                   build_dir: str | Path = BUILD_DIR) -> Path:
+    """``pan-fmu run``: one co-simulation, its CSV, figures and report.
+
+    Parameters
+    ----------
+    settings : RunSettings
+        What to run.
+    out : str or Path
+        Output folder: ``result.csv`` (FMPy's CSV), the PNG figures, ``report.md``.
+    build_dir : str or Path, optional
+        Where the scenario archives are.
+
+    Returns
+    -------
+    Path
+        The report.
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    label = settings.allocator
+    results = simulate_runs({label: settings}, build_dir, desc=f"run {settings.scenario}")
+    write_csv(out / "result.csv", results[label])
+    paths = write_figures(results, settings, out)
+    metrics = {label: run_metrics(results[label], settings)}
+    return write_report(out / "report.md", f"{settings.scenario} scenario, {label}",
+                        settings.describe(), metrics, paths, [METRICS_NOTE])
+
+
+def comparison_runs(scenario: str, allocators: Sequence[str] = ALLOCATORS,
+                    **options) -> dict[tuple[str, bool], RunSettings]:
+    """The runs of ``pan-fmu compare``: every allocator, same seed, same options.
+
+    The scalar scenario is run twice per allocator, without the excitation (Figures 8-9) and
+    with it (Figures 10-11, "increasing PE degree"); the vessel once, with the scenario's
+    excitation or the one given.
+
+    Parameters
+    ----------
+    scenario : {"scalar", "vessel"}
+    allocators : sequence of str, optional
+        Default every allocator.
+    **options
+        Other fields of :class:`RunSettings` (excitation, seed, stop_time, algorithm).
+
+    Returns
+    -------
+    dict
+        (allocator, excitation on) -> settings.
+    """
+    if not allocators:
+        raise ValueError("allocators: at least one allocator is needed")
+    base = RunSettings(scenario, allocators[0], **options)
+    on = base.model.excitation > 0
+    if scenario == "scalar" and not on:
+        raise ValueError("excitation must be > 0 for compare scalar (Figures 10-11 show it on)")
+    variants = [(False, dataclasses.replace(base, excitation=0.0))] if scenario == "scalar" else []
+    variants.append((on, base))
+    return {(name, pe): dataclasses.replace(settings, allocator=name)
+            for pe, settings in variants for name in allocators}
+
+
+def _label(allocator: str, excitation_on: bool, scenario: str) -> str:
+    return f"{allocator}-pe" if scenario == "scalar" and excitation_on else allocator
+
+
+def compare(scenario: str, out: str | Path, allocators: Sequence[str] = ALLOCATORS,
+            build_dir: str | Path = BUILD_DIR, **options) -> Path:
+    """``pan-fmu compare``: every allocator on the same seed, figures side by side, one table.
+
+    Parameters
+    ----------
+    scenario : {"scalar", "vessel"}
+    out : str or Path
+        Output folder: ``results/<label>.csv``, the paper's figures
+        (``fig08_states.png``...), ``report.md`` with the table of metrics of every run.
+    allocators : sequence of str, optional
+        Default every allocator.
+    build_dir : str or Path, optional
+        Where the scenario archives are.
+    **options
+        Other fields of :class:`RunSettings` (excitation, seed, stop_time, algorithm).
+
+    Returns
+    -------
+    Path
+        The report.
+    """
+    out = Path(out)
+    runs = comparison_runs(scenario, allocators, **options)
+    labelled = {_label(name, pe, scenario): settings for (name, pe), settings in runs.items()}
+    results = simulate_runs(labelled, build_dir, desc=f"compare {scenario}")
+    (out / "results").mkdir(parents=True, exist_ok=True)
+    for label, result in results.items():
+        write_csv(out / "results" / f"{label}.csv", result)
+    paths: list[Path] = []
+    for pe in dict.fromkeys(pe for _, pe in runs):
+        subset = {name: results[_label(name, pe, scenario)] for name, e in runs if e == pe}
+        paths += write_figures(subset, runs[next(iter(subset)), pe], out,
+                               PAPER_FIGURES[scenario, pe])
+    metrics = {label: run_metrics(results[label], settings)
+               for label, settings in labelled.items()}
+    shared = {k: v for k, v in next(iter(runs.values())).describe().items()
+              if k not in ("allocator", "excitation")}
+    shared["excitation"] = " and ".join(sorted({f"{s.model.excitation:g}" for s in runs.values()}))
+    shared["runs"] = ", ".join(labelled)
+    return write_report(out / "report.md", f"{scenario} scenario, every allocator", shared,
+                        metrics, paths, [METRICS_NOTE])
+
+
+def _number(kind: type, low: float, strict: bool) -> Callable[[str], float | int]:
+    """An argparse type: a finite ``kind`` above ``low`` (strictly or not)."""
+    relation = ">" if strict else ">="
+
+    def parse(text: str) -> float | int:
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not of type {kind.__name__}") from None
+        if not math.isfinite(value) or (value <= low if strict else value < low):
+            raise argparse.ArgumentTypeError(f"{text!r} must be finite and {relation} {low:g}")
+        return value
+
+    parse.__name__ = kind.__name__
+    return parse
+
+
+def _defaults(name: str, unit: str = "") -> str:
+    """The default of a scenario field in each scenario, for a help text."""
+    return ", ".join(f"{key} {getattr(cls(), name):g}{unit}" for key, cls in SCENARIOS.items())
+
+
+def _add_common(parser: argparse.ArgumentParser) -> None:
+    """Options that run and compare share."""
+    parser.add_argument("scenario", choices=tuple(SCENARIOS),
+                        help="the paper's example 4.1 (scalar) or 4.2 (vessel)")
+    parser.add_argument("--excitation", type=_number(float, 0.0, False), metavar="A",
+                        help="amplitude of the allocator's null-space excitation (0: off); "
+                             f"default the scenario's ({_defaults('excitation')})")
+    parser.add_argument("--seed", type=_number(int, 0, False), default=0, metavar="N",
+                        help="seed of the ocean current's noise (vessel); default 0")
+    parser.add_argument("--stop-time", type=_number(float, 0.0, True), metavar="T",
+                        help="end of the run in s, rounded to whole steps; default the "
+                             f"scenario's ({_defaults('stop_time', ' s')})")
+    parser.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel",
+                        help="the master's ordering: gauss-seidel (the paper's loop, default) "
+                             "or jacobi (libcosim's, one step of delay per link)")
+    parser.add_argument("--build-dir", type=Path, default=BUILD_DIR, metavar="DIR",
+                        help="where `pan-fmu build` put scalar.ssp and vessel.ssp "
+                             "(default build)")
+
+
+def configure_run(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``pan-fmu run``."""
+    parser.description = ("Co-simulate one scenario with one allocator through the FMUs and "
+                          "our master; write result.csv, report.md and the figures to --out.")
+    _add_common(parser)
+    parser.add_argument("--allocator", choices=ALLOCATORS, default="pan",
+                        help="allocation method of the allocator FMU (default pan)")
+    parser.add_argument("--no-adapt", action="store_true",
+                        help="switch the RLS estimation off (the allocator assumes W = I)")
+    parser.add_argument("--out", type=Path, metavar="DIR",
+                        help="output folder (default out/<scenario>-<allocator>)")
+
+
+def configure_compare(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``pan-fmu compare``."""
+    parser.description = (
+        "Co-simulate one scenario with every allocator on the same seed; write the paper's "
+        "figures side by side (scalar: Figures 8-11, without and with the excitation; vessel: "
+        "Figures 13-15), the CSV of every run and one table of metrics to --out.")
+    _add_common(parser)
+    parser.add_argument("--allocators", type=_allocator_list, default=ALLOCATORS,
+                        metavar="LIST", help="comma-separated subset of "
+                                             f"{','.join(ALLOCATORS)} (default all)")
+    parser.add_argument("--out", type=Path, metavar="DIR",
+                        help="output folder (default out/<scenario>)")
+
+
+def _allocator_list(text: str) -> tuple[str, ...]:
+    names = tuple(dict.fromkeys(n.strip() for n in text.split(",") if n.strip()))
+    unknown = [n for n in names if n not in ALLOCATORS]
+    if unknown or not names:
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: choose from {', '.join(ALLOCATORS)}, comma-separated")
+    return names
+
+
+def _options(args: argparse.Namespace) -> dict[str, object]:
+    return {"excitation": args.excitation, "seed": args.seed, "stop_time": args.stop_time,
+            "algorithm": args.algorithm}
+
+
+def _fail(command: str, error: Exception, status: int) -> int:
+    print(f"pan-fmu {command}: error: {error}", file=sys.stderr)
+    return status
+
+
+def _guarded(command: str, work: Callable[[], Path], partial: Path | None = None) -> int:
+    """Run ``work``; a bad value or a failing FMU ends in one line on stderr, not a traceback.
+
+    Exit status 2 for a wrong value, 1 for a missing build or a failing FMU (whose rows
+    recorded until the failure are written to ``partial``).
+    """
+    from pan_fmu.cosim import CosimError
+
+    try:
+        report = work()
+    except CosimError as error:
+        if partial is not None and len(error.result):
+            partial.parent.mkdir(parents=True, exist_ok=True)
+            write_csv(partial, error.result)
+            print(f"pan-fmu {command}: rows recorded until the failure: {partial}",
+                  file=sys.stderr)
+        return _fail(command, error, 1)
+    except FileNotFoundError as error:
+        return _fail(command, error, 1)
+    except ValueError as error:
+        return _fail(command, error, 2)
+    print(f"pan-fmu {command}: wrote {report.parent}/ (report: {report})", file=sys.stderr)
+    return 0
+
+
+def run_run(args: argparse.Namespace) -> int:
+    """``pan-fmu run``: see :func:`run_experiment`."""
+    out = args.out or Path("out") / f"{args.scenario}-{args.allocator}"
+
+    def work() -> Path:
+        settings = RunSettings(args.scenario, args.allocator, adaptive=not args.no_adapt,
+                               **_options(args))
+        return run_experiment(settings, out, args.build_dir)
+
+    return _guarded("run", work, out / "result.csv")
+
+
+def run_compare(args: argparse.Namespace) -> int:
+    """``pan-fmu compare``: see :func:`compare`."""
+    out = args.out or Path("out") / args.scenario
+    return _guarded("compare", lambda: compare(args.scenario, out, args.allocators,
+                                               args.build_dir, **_options(args)))
+
+
+#: the phases of ``pan-fmu demo``, in order: name -> the command it runs (out: the demo's folder)
+DEMO_PHASES: dict[str, Callable[[Path, list[str]], list[str]]] = {
+    "build": lambda out, extra: ["build"],
+    "vessel": lambda out, extra: ["compare", "vessel", "--out", str(out / "vessel"), *extra],
+    "scalar": lambda out, extra: ["compare", "scalar", "--out", str(out / "scalar"), *extra],
+    "bench": lambda out, extra: ["bench"],
+}
+
+
+class _Tee(io.TextIOBase):
+    """A text stream that writes to several streams."""
+
+    def __init__(self, *streams):
+        super().__init__()
+        self.streams = streams
+
+    def write(self, text: str) -> int:
+        for stream in self.streams:
+            stream.write(text)
+        return len(text)
+
+    def flush(self) -> None:
+        for stream in self.streams:
+            stream.flush()
+
+
+def _phase_list(text: str) -> tuple[str, ...]:
+    names = tuple(dict.fromkeys(n.strip() for n in text.split(",") if n.strip()))
+    if not names or any(n not in DEMO_PHASES for n in names):
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: choose from {', '.join(DEMO_PHASES)}, comma-separated")
+    return names
+
+
+def configure_demo(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``pan-fmu demo``."""
+    parser.description = (
+        "What `make demo` runs: build the FMUs and SSPs, compare every allocator on the vessel "
+        "and on the scalar plant (the paper's Figures 8-11 and 13-15 and the tables of "
+        "metrics), print the paper's Table II for this implementation; all of it under --out.")
+    parser.add_argument("--out", type=Path, default=Path("out"), metavar="DIR",
+                        help="output folder (default out)")
+    parser.add_argument("--phases", type=_phase_list, default=tuple(DEMO_PHASES),
+                        metavar="LIST", help="comma-separated subset of "
+                                             f"{','.join(DEMO_PHASES)} (default all, in order)")
+    parser.add_argument("--stop-time", type=_number(float, 0.0, True), metavar="T",
+                        help="stop time of the comparisons (s); default each scenario's")
+
+
+def run_demo(args: argparse.Namespace) -> int:
+    """``pan-fmu demo``: run the phases one after the other; stop at the first that fails."""
+    from pan_fmu.cli import main
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    extra = [] if args.stop_time is None else ["--stop-time", repr(args.stop_time)]
+    for number, phase in enumerate(args.phases, start=1):
+        argv = DEMO_PHASES[phase](out, extra)
+        print(f"[demo {number}/{len(args.phases)}] pan-fmu {' '.join(argv)}", file=sys.stderr)
+        with (out / f"{phase}.log").open("w", encoding="utf-8") as log, \
+                contextlib.redirect_stdout(_Tee(sys.stdout, log)):
+            status = main(argv)
+        if status:
+            print(f"pan-fmu demo: phase {phase!r} failed (exit status {status})",
+                  file=sys.stderr)
+            return status
+    print(f"pan-fmu demo: done; reports under {out}/ (vessel/report.md, scalar/report.md, "
+          "bench.log)", file=sys.stderr)
+    return 0
