@@ -26,11 +26,16 @@ from .base import (
     Factorisation,
     factorise,
 )
+from .direct import DirectAllocator
+from .pan import PANAllocator
 from .pinv import PinvAllocator
+from .qp import QPAllocator
+from .rpi import RPIAllocator
 
 #: registry name -> strategy class
 ALLOCATORS: dict[str, type[Allocator]] = {
-    cls.name: cls for cls in (PinvAllocator,)
+    cls.name: cls
+    for cls in (PANAllocator, PinvAllocator, RPIAllocator, DirectAllocator, QPAllocator)
 }
 
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from collections import OrderedDict
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -25,8 +26,7 @@ EXACT_RTOL = 1e-9
 RANK_RTOL = 1e-10
 
 
-@dataclass(frozen=True, slots=True)
-class AllocationResult:
+class AllocationResult(NamedTuple):
     """What one call of :meth:`Allocator.allocate` returns.
 
     Attributes
@@ -216,7 +216,7 @@ class Allocator:
         self.cache_size = int(cache_size)
         self._cache: OrderedDict[bytes, Factorisation] = OrderedDict()
         self._ones = np.ones(self.m)
-        self._w_last = self._ones
+        self._last_fac = self._factor(self._ones)
         self.reset(u0)
 
     def _check_rates(self, rate_min, rate_max, dt):
@@ -264,17 +264,19 @@ class Allocator:
         -------
         Factorisation
         """
-        w = self._ones if w is None else _vector(w, self.m, "w")
-        return self._factor(w)
+        return self._factor(self._ones if w is None else _vector(w, self.m, "w"))
 
     def null_space(self, w=None) -> np.ndarray:
         """Return an orthonormal basis (m, m - rank) of the null space of ``B diag(w)``."""
         return self.factorisation(w).null
 
-    def _factor(self, w: np.ndarray) -> Factorisation:
+    def _factor(self, w: np.ndarray) -> Factorisation | None:
+        """Return the factorisation for ``w`` (cached), or None if ``w`` is not finite."""
         key = w.tobytes()
         fac = self._cache.get(key)
         if fac is None:
+            if not np.isfinite(w).all():
+                return None
             fac = factorise(self.B * w)
             self._cache[key] = fac
             if len(self._cache) > self.cache_size:
@@ -314,14 +316,14 @@ class Allocator:
         v = self._runtime_vector(v, self.n, "v")
         w = self._ones if w is None else self._runtime_vector(w, self.m, "w")
         lo, hi = self.box()
-        if not (np.isfinite(v).all() and np.isfinite(w).all()):
-            return self._finish(np.clip(0.0, lo, hi), "invalid-input", 0, self._w_last)
         fac = self._factor(w)
-        self._w_last = w
-        u, status, iterations = self._solve(v, fac, lo, hi)
-        if not np.isfinite(u).all():
-            u, status = np.clip(0.0, lo, hi), "fallback"
-        return self._finish(np.clip(u, lo, hi), status, iterations, w, fac)
+        if fac is None:
+            u, achieved, status, iterations = self._invalid(self._last_fac, lo, hi)
+        else:
+            self._last_fac = fac
+            u, achieved, status, iterations = self._solve_safe(v, fac, lo, hi)
+        self.u_prev = u
+        return AllocationResult(u, status, achieved, iterations)
 
     @staticmethod
     def _runtime_vector(value, size: int, name: str) -> np.ndarray:
@@ -332,15 +334,34 @@ class Allocator:
             arr = arr.reshape(size)
         return arr
 
-    def _finish(self, u, status, iterations, w, fac=None) -> AllocationResult:
-        Bf = self.B * w if fac is None else fac.Bf
-        self.u_prev = u
-        return AllocationResult(u=u, status=status, achieved=Bf @ u, iterations=int(iterations))
+    @staticmethod
+    def _invalid(fac: Factorisation, lo, hi):
+        """The answer to a NaN or Inf input: the point of the box nearest to zero."""
+        u = np.clip(0.0, lo, hi)
+        return u, fac.Bf @ u, "invalid-input", 0
+
+    def _solve_safe(self, v, fac: Factorisation, lo, hi):
+        """Return ``(u, achieved, status, iterations)`` with ``u`` finite and in the box.
+
+        Checks ``v``, calls :meth:`_solve` and clips its ``u`` (a no-op up to rounding for a
+        correct strategy). A strategy whose solver guarantees all this itself may override it.
+        """
+        if not np.isfinite(v).all():
+            return self._invalid(fac, lo, hi)
+        return self._guard(*self._solve(v, fac, lo, hi), fac, lo, hi)
+
+    @staticmethod
+    def _guard(u, status: str, iterations: int, fac: Factorisation, lo, hi):
+        """Clip ``u`` into the box (NaN -> the point nearest to zero); add ``achieved``."""
+        if not np.isfinite(u).all():
+            u, status = np.clip(0.0, lo, hi), "fallback"
+        u = np.minimum(np.maximum(u, lo), hi)
+        return u, fac.Bf @ u, status, int(iterations)
 
     def _solve(
         self, v: np.ndarray, fac: Factorisation, lo: np.ndarray, hi: np.ndarray
     ) -> tuple[np.ndarray, str, int]:
-        """Return ``(u, status, iterations)`` for demand ``v`` in the box ``[lo, hi]``."""
+        """Return ``(u, status, iterations)`` for a finite demand ``v`` in the box ``[lo, hi]``."""
         raise NotImplementedError
 
     def __repr__(self) -> str:

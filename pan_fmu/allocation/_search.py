@@ -1,0 +1,421 @@
+"""PAN's normalised search, equations (11)-(43), as one kernel.
+
+The kernel is plain Python over NumPy arrays. When numba is installed it is compiled (``njit``,
+cached on disk); where numba is absent, or with ``NUMBA_DISABLE_JIT=1``, the same source runs
+uncompiled and gives the same numbers, only slower.
+
+Geometry (the paper's notation around (23)-(31) is loose; this is its intent). Every ``u`` with
+``B_f u = v`` is ``u_p + N_f z`` (equations (12)-(15)). The normalised signal of actuator ``q`` is
+``g_q = u_q / u_b_q`` with ``u_b_q`` the bound on the side of ``u_q`` (equations (16)-(18)), and
+``h = max_q g_q`` (19); ``s`` holds the indices at ``h`` (20). A step moves along the null space so
+that every element of ``s`` falls at the same normalised rate, with the minimum-norm ``z``
+(equations (22)-(32)): with ``A_s = U_s^-1 N_fs``, ``z = -pinv(A_s) 1``. The step ends when an
+element outside ``s`` reaches ``h`` on either side of zero (the step lengths (33)-(35) and the
+directionality correction (36)-(39)), or when ``s`` reaches the bound, ``h = 1`` (41). When ``s``
+holds more elements than the null space can move, the demand is infeasible and ``u`` is scaled by
+``1 / h`` ((42)-(43)).
+
+The stall, and how the shipped variant avoids it. Read literally, an element never leaves
+``s``: once ``A_s z = -1`` has no solution the paper declares the demand infeasible (more than
+``m - k'`` elements) or singular (fallback (44)). But ``h`` may still decrease along a direction
+in which some elements of ``s`` fall faster than others; those elements should leave ``s``. The
+shipped variant then solves the small non-negative least-squares problem
+``min ||[A_s^T; 1^T] lam - e||, lam >= 0``: a zero residual is the optimality certificate of the
+min-max problem (Gordan's alternative: no direction decreases every element of ``s``), so ``h``
+is the least normalised l-infinity norm and the demand is infeasible exactly when ``h > 1``; a
+non-zero residual ``rho`` gives ``z = rho_z / rho_t`` with ``A_s z <= -1``, along which the
+search goes on and the faster elements leave ``s``. With it, PAN is exact on every attainable
+demand (tested against an LP oracle); the literal variant stays selectable.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+try:
+    from numba import njit as _njit
+
+    def _jit(func):
+        return _njit(cache=True, nogil=True)(func)
+
+    HAVE_NUMBA = True
+except ImportError:  # pragma: no cover - exercised with NUMBA_DISABLE_JIT in the tests
+
+    def _jit(func):
+        return func
+
+    HAVE_NUMBA = False
+
+#: kernel outcome codes
+EXACT, SCALED, SINGULAR, STALLED, NOT_IN_RANGE, INVALID = 0, 1, 2, 3, 4, 5
+
+#: ``h <= 1 + BOUND_TOL`` counts as within the bounds (41)
+BOUND_TOL = 1e-12
+#: relative tolerance of membership of ``s`` (20) and of the equal-rate consistency test
+SET_TOL = 1e-10
+#: ``||rho||^2`` below this certifies that ``h`` cannot decrease (the optimum is reached)
+STATIONARY_TOL = 1e-14
+#: relative tolerance of ``v`` being in the range of ``B_f``
+RANGE_TOL = 1e-10
+
+
+@_jit
+def normalise(u, lo, hi, g, ub):
+    """Fill ``ub`` with the bounds (16) and ``g`` with the normalised signals (18); return h (19).
+
+    Parameters
+    ----------
+    u, lo, hi : ndarray, shape (m,)
+        Signals and their box, ``lo < 0 < hi``.
+    g, ub : ndarray, shape (m,)
+        Outputs.
+
+    Returns
+    -------
+    float
+        ``h = max g``.
+    """
+    h = 0.0
+    for q in range(u.shape[0]):
+        ub[q] = hi[q] if u[q] >= 0.0 else lo[q]
+        g[q] = u[q] / ub[q]
+        h = max(h, g[q])
+    return h
+
+
+@_jit
+def _dot(a, b):
+    acc = 0.0
+    for i in range(a.shape[0]):
+        acc += a[i] * b[i]
+    return acc
+
+
+@_jit
+def least_squares(M, b):
+    """Return ``argmin ||M x - b||`` by modified Gram-Schmidt QR of the columns of ``M``.
+
+    A column that depends on earlier ones gets the coefficient 0 (a basic solution).
+
+    Parameters
+    ----------
+    M : ndarray, shape (p, k)
+    b : ndarray, shape (p,)
+
+    Returns
+    -------
+    ndarray, shape (k,)
+    """
+    p, k = M.shape
+    Q = np.empty((p, k))
+    R = np.zeros((k, k))
+    keep = np.zeros(k, dtype=np.bool_)
+    for j in range(k):
+        col = M[:, j].copy()
+        for _ in range(2):
+            for i in range(j):
+                if keep[i]:
+                    c = _dot(Q[:, i], col)
+                    R[i, j] += c
+                    col -= c * Q[:, i]
+        nrm = np.sqrt(_dot(col, col))
+        if nrm > 1e-12 * max(np.sqrt(_dot(M[:, j], M[:, j])), 1e-300):
+            keep[j] = True
+            R[j, j] = nrm
+            Q[:, j] = col / nrm
+    x = np.zeros(k)
+    for j in range(k - 1, -1, -1):
+        if keep[j]:
+            acc = _dot(Q[:, j], b)
+            for i in range(j + 1, k):
+                acc -= R[j, i] * x[i]
+            x[j] = acc / R[j, j]
+    return x
+
+
+@_jit
+def nnls(M, b, max_iter):
+    """Lawson-Hanson non-negative least squares: ``argmin ||M x - b||, x >= 0``.
+
+    Parameters
+    ----------
+    M : ndarray, shape (p, k)
+    b : ndarray, shape (p,)
+    max_iter : int
+
+    Returns
+    -------
+    ndarray, shape (k,)
+    """
+    k = M.shape[1]
+    x = np.zeros(k)
+    passive = np.zeros(k, dtype=np.bool_)
+    grad = M.T @ (b - M @ x)
+    it = 0
+    while it < max_iter:
+        j = -1
+        best = 1e-13
+        for i in range(k):
+            if not passive[i] and grad[i] > best:
+                best, j = grad[i], i
+        if j < 0:
+            break
+        passive[j] = True
+        while it < max_iter:
+            it += 1
+            idx = np.flatnonzero(passive)
+            sub = least_squares(M[:, idx], b)
+            if np.all(sub > 0.0):
+                x[:] = 0.0
+                x[idx] = sub
+                break
+            alpha = 1.0
+            for a in range(idx.size):
+                if sub[a] <= 0.0:
+                    xi = x[idx[a]]
+                    alpha = min(alpha, xi / (xi - sub[a]))
+            for a in range(idx.size):
+                x[idx[a]] += alpha * (sub[a] - x[idx[a]])
+                if x[idx[a]] <= 1e-15:
+                    x[idx[a]] = 0.0
+                    passive[idx[a]] = False
+        grad = M.T @ (b - M @ x)
+    return x
+
+
+@_jit
+def descent_direction(A):
+    """Return ``(z, stationary)`` with ``A z <= -1`` from the NNLS certificate (see module doc).
+
+    Parameters
+    ----------
+    A : ndarray, shape (k, r)
+        Rows ``N_f,i / u_b,i`` of the elements of ``s``.
+
+    Returns
+    -------
+    z : ndarray, shape (r,)
+    stationary : bool
+        True when no direction decreases every element of ``s`` (``h`` is minimal).
+    """
+    k, r = A.shape
+    M = np.empty((r + 1, k))
+    M[:r] = A.T
+    M[r] = 1.0
+    b = np.zeros(r + 1)
+    b[r] = 1.0
+    rho = b - M @ nnls(M, b, 8 * (k + r) + 8)
+    rho_t = rho[r]
+    if rho_t <= STATIONARY_TOL:
+        return np.zeros(r), True
+    return rho[:r] / rho_t, False
+
+
+@_jit
+def equal_rate_direction(A):
+    """Return ``(z, consistent)``: minimum-norm ``z`` of ``A z = -1`` (equations (23), (31)).
+
+    Gram-Schmidt (twice, for orthogonality) on the rows of ``A``: ``A = L Q`` with orthonormal
+    rows ``Q``, then forward substitution for ``y`` in ``L y = -1`` and ``z = Q^T y``, which is
+    ``N_fs^T (N_fs N_fs^T)^-1 U_s (...)`` of (23) without forming the inverse. A row that
+    depends on earlier ones only checks consistency, so a rank-deficient but consistent ``A``
+    (twin thrusters with equal columns) is solved as well.
+
+    Parameters
+    ----------
+    A : ndarray, shape (k, r)
+
+    Returns
+    -------
+    z : ndarray, shape (r,)
+    consistent : bool
+        Whether ``A z = -1`` holds.
+    """
+    k, r = A.shape
+    Q = np.empty((min(k, r), r))
+    y = np.empty(min(k, r))
+    rem = np.empty(r)
+    p = 0
+    consistent = True
+    for i in range(k):
+        rem[:] = A[i]
+        for _ in range(2):
+            for j in range(p):
+                c = _dot(rem, Q[j])
+                for c_ in range(r):
+                    rem[c_] -= c * Q[j, c_]
+        acc = 0.0
+        size = 1.0
+        for j in range(p):
+            term = _dot(A[i], Q[j]) * y[j]
+            acc += term
+            size += abs(term)
+        nrm = np.sqrt(_dot(rem, rem))
+        if p < r and nrm > 1e-10 * np.sqrt(_dot(A[i], A[i])):
+            Q[p] = rem / nrm
+            y[p] = (-1.0 - acc) / nrm
+            p += 1
+        elif abs(1.0 + acc) > 10.0 * SET_TOL * size:
+            consistent = False
+    z = np.zeros(r)
+    for j in range(p):
+        for c_ in range(r):
+            z[c_] += y[j] * Q[j, c_]
+    return z, consistent
+
+
+@_jit
+def step_length(u, d, lo, hi, h):
+    """Return the step at which an element reaches the falling maximum ``h - t``.
+
+    For each actuator and each side of zero the crossing time of ``(u_l + t d_l) / b`` with
+    ``h - t`` is (34) on the side of ``u_l`` (``b = u_b,l``) and (38) on the other side
+    (``b = u-bar_b,l``, the directionality correction (36)-(37)); the step is their minimum (35),
+    (39). Elements at ``h`` (in ``s``) or moving away from the line are skipped.
+
+    Returns
+    -------
+    float
+        ``inf`` when no element reaches the line.
+    """
+    t_min = np.inf
+    for q in range(u.shape[0]):
+        for b in (hi[q], lo[q]):
+            num = h - u[q] / b
+            den = 1.0 + d[q] / b
+            if num > SET_TOL * h and den > 1e-12:
+                t_min = min(t_min, num / den)
+    return t_min
+
+
+@_jit
+def _matvec(M, x, out, alpha):
+    """``out += alpha * M @ x`` with plain loops (faster than BLAS at these sizes)."""
+    for i in range(M.shape[0]):
+        acc = 0.0
+        for j in range(M.shape[1]):
+            acc += M[i, j] * x[j]
+        out[i] += alpha * acc
+
+
+@_jit
+def search(u, N, lo, hi, literal, max_steps):
+    """Run PAN's steps (19)-(41) on ``u`` in place; return ``(code, steps, h)``.
+
+    Parameters
+    ----------
+    u : ndarray, shape (m,)
+        Starts as ``u_p``; ends as the allocated signals (before (43)'s scaling).
+    N : ndarray, shape (m, r)
+        Orthonormal null-space basis ``N_f``.
+    lo, hi : ndarray, shape (m,)
+        Box, ``lo < 0 < hi``.
+    literal : bool
+        The paper read literally: no element leaves ``s``, at most ``m - k'`` steps.
+    max_steps : int
+        Cap of the shipped variant's steps (then code ``STALLED``).
+
+    Returns
+    -------
+    code : int
+        ``EXACT``, ``SCALED`` (scale by ``1/h``, (43)), ``SINGULAR`` (literal only: fallback
+        (44)) or ``STALLED``.
+    steps : int
+    h : float
+        Normalised l-infinity norm of ``u`` at the end.
+    """
+    m, r = N.shape
+    g = np.empty(m)
+    ub = np.empty(m)
+    d = np.empty(m)
+    A = np.empty((m, r))
+    h = normalise(u, lo, hi, g, ub)
+    steps = 0
+    cap = r if literal else max_steps
+    while h > 1.0 + BOUND_TOL:
+        if r == 0 or steps >= cap:
+            return (SCALED if literal or r == 0 else STALLED), steps, h
+        steps += 1
+        k = 0
+        for q in range(m):  # the set s (20) and the rows U_s^-1 N_fs of (22)
+            if g[q] >= h * (1.0 - SET_TOL):
+                for c in range(r):
+                    A[k, c] = N[q, c] / ub[q]
+                k += 1
+        z, consistent = equal_rate_direction(A[:k])
+        if not consistent:
+            if literal:
+                return (SCALED if k > r else SINGULAR), steps, h
+            z, stationary = descent_direction(A[:k])
+            if stationary:
+                return SCALED, steps, h
+        d[:] = 0.0
+        _matvec(N, z, d, 1.0)
+        t_last = h - 1.0
+        t = step_length(u, d, lo, hi, h)
+        if t_last <= t:
+            u += t_last * d
+            return EXACT, steps, 1.0
+        u += t * d
+        h = normalise(u, lo, hi, g, ub)
+    return EXACT, steps, h
+
+
+@_jit
+def pan_kernel(v, Bf, P, N, lo, hi, literal, max_steps, u, achieved):
+    """Allocate ``v`` with PAN in the box ``[lo, hi]``; return ``(code, steps)``.
+
+    Works about :func:`~pan_fmu.allocation.base.box_origin` ``o`` (zero where the box holds
+    it): ``u_p = o + P_f (v - B_f o)`` (11), the search, then (43) on an infeasible demand.
+    ``u`` is clipped into the box (a no-op up to rounding) and is finite. On a non-finite ``v``
+    the code is ``INVALID`` and ``u`` the point of the box nearest to zero; on a ``v`` outside
+    the range of ``B_f`` the code is ``NOT_IN_RANGE`` and ``u`` is the clipped ``u_p``.
+
+    Parameters
+    ----------
+    v : ndarray, shape (n,)
+    Bf, P, N : ndarray
+        ``B diag(w)``, its pseudo-inverse and orthonormal null-space basis.
+    lo, hi : ndarray, shape (m,)
+        Box of this call, ``lo < hi``.
+    literal : bool
+    max_steps : int
+    u : ndarray, shape (m,)
+        Output: the allocated signals.
+    achieved : ndarray, shape (n,)
+        Output: ``B_f u``.
+
+    Returns
+    -------
+    code : int
+    steps : int
+    """
+    n, m = Bf.shape
+    code, steps = INVALID, 0
+    origin = np.zeros(m)
+    for q in range(m):
+        if not (lo[q] < 0.0 < hi[q]):
+            origin[q] = 0.5 * (lo[q] + hi[q])
+    u[:] = 0.0
+    finite = True
+    for i in range(n):
+        finite = finite and np.isfinite(v[i])
+    if finite:
+        vs = v.copy()
+        _matvec(Bf, origin, vs, -1.0)
+        _matvec(P, vs, u, 1.0)
+        res = -vs
+        _matvec(Bf, u, res, 1.0)
+        scale = max(np.max(np.abs(vs)), np.max(np.abs(Bf)) * np.max(np.abs(u)))
+        if np.max(np.abs(res)) > RANGE_TOL * scale:
+            code = NOT_IN_RANGE
+        else:
+            code, steps, h = search(u, N, lo - origin, hi - origin, literal, max_steps)
+            if code == SCALED:
+                u /= h
+        u += origin
+    for q in range(m):
+        u[q] = min(max(u[q], lo[q]), hi[q]) if np.isfinite(u[q]) else min(max(0.0, lo[q]), hi[q])
+    achieved[:] = 0.0
+    _matvec(Bf, u, achieved, 1.0)
+    return code, steps

@@ -1,0 +1,104 @@
+"""Optimisation-based allocation, equation (44), solved by DAQP.
+
+``min ||e||_Q^2 + ||u||_R^2`` with ``e = v - B_f u`` over the box (Casavola & Garone's baseline,
+and PAN's singularity fallback). With ``Q = q I``, ``R = r I`` it is the box-constrained QP
+``min 1/2 u' H u + f' u``, ``H = q B_f' B_f + r I``, ``f = -q B_f' v``. The weights are applied
+after scaling ``B_f`` and ``v`` by ``1 / max|B|`` so that the defaults do not depend on units.
+"""
+
+from __future__ import annotations
+
+import daqp
+import numpy as np
+
+from .base import Allocator, Factorisation, exact_status
+
+_NO_ROWS = np.zeros((0, 0))
+
+
+def solve_qp44(
+    Bf: np.ndarray,
+    v: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    q_weight: float,
+    r_weight: float,
+    scale: float,
+) -> tuple[np.ndarray, int, bool]:
+    """Solve (44) with DAQP.
+
+    Parameters
+    ----------
+    Bf : ndarray, shape (n, m)
+    v : ndarray, shape (n,)
+    lo, hi : ndarray, shape (m,)
+        Box.
+    q_weight, r_weight : float
+        Weights ``Q = q_weight I`` of the error, ``R = r_weight I`` of ``u``.
+    scale : float
+        ``1 / max|B|``, applied to ``Bf`` and ``v``.
+
+    Returns
+    -------
+    u : ndarray, shape (m,)
+    iterations : int
+    ok : bool
+        DAQP's exit flag says optimal.
+
+    Examples
+    --------
+    >>> u, it, ok = solve_qp44(np.array([[1.0, 1.0]]), np.array([1.0]), -np.ones(2),
+    ...                        np.ones(2), 1e10, 1.0, 1.0)
+    >>> ok, np.round(u, 6)
+    (True, array([0.5, 0.5]))
+    """
+    Bs = Bf * scale
+    H = q_weight * (Bs.T @ Bs)
+    H[np.diag_indices_from(H)] += r_weight
+    f = -q_weight * (Bs.T @ (v * scale))
+    A = _NO_ROWS if Bf.shape[1] == 0 else np.zeros((0, Bf.shape[1]))
+    u, _, flag, info = daqp.solve(H, f, A, np.ascontiguousarray(hi), np.ascontiguousarray(lo))
+    return np.asarray(u), int(info["iterations"]), flag == 1
+
+
+class QPAllocator(Allocator):
+    """Optimisation-based allocation (44) on DAQP, the paper's "optimisation based CA".
+
+    Parameters
+    ----------
+    B, umin, umax, **options
+        As :class:`~pan_fmu.allocation.base.Allocator`.
+    q_weight : float, optional
+        Weight of the allocation error (after unit scaling), default 1e10.
+    r_weight : float, optional
+        Weight of ``||u||^2``, default 1.
+
+    Notes
+    -----
+    The error is only as small as ``r_weight / q_weight`` allows, so on attainable demands the
+    result is close to but not exactly ``v`` (status ``"fallback"`` when the relative error
+    exceeds :data:`~pan_fmu.allocation.base.EXACT_RTOL`), as the paper observes of this method.
+
+    Examples
+    --------
+    >>> a = QPAllocator(np.array([[1.0, 1.0, 1.0]]), -5.0, 5.0)
+    >>> np.round(a.allocate([3.0]).u, 4)
+    array([1., 1., 1.])
+    """
+
+    name = "qp"
+
+    def __init__(self, B, umin, umax, *, q_weight: float = 1e10, r_weight: float = 1.0, **options):
+        super().__init__(B, umin, umax, **options)
+        if not (np.isfinite(q_weight) and q_weight > 0):
+            raise ValueError(f"q_weight must be finite and > 0, got {q_weight}")
+        if not (np.isfinite(r_weight) and r_weight > 0):
+            raise ValueError(f"r_weight must be finite and > 0, got {r_weight}")
+        self.q_weight, self.r_weight = float(q_weight), float(r_weight)
+        self._scale = 1.0 / max(np.max(np.abs(self.B)), 1e-300)
+
+    def _solve(self, v, fac: Factorisation, lo, hi):
+        u, iterations, _ = solve_qp44(
+            fac.Bf, v, lo, hi, self.q_weight, self.r_weight, self._scale
+        )
+        return u, exact_status(v, fac.Bf @ np.clip(u, lo, hi)), iterations
