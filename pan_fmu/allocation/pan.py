@@ -40,7 +40,9 @@ class PANAllocator(Allocator):
     -----
     The search stops as soon as the largest normalised signal reaches its bound (41), so the
     result uses the actuators' capacity rather than minimising the l-infinity norm further
-    (in the example, ``u_p = (5.6, 2.8, 0)`` is brought to ``(5, 4, 0)``). Statuses: ``"exact"`` (``B_f u = v``), ``"scaled"`` (infeasible demand, (42)-(43): ``u`` is
+    (in the example, ``u_p = (5.6, 2.8, 0)`` is brought to ``(5, 4, 0)``).
+
+    Statuses: ``"exact"`` (``B_f u = v``), ``"scaled"`` (infeasible demand, (42)-(43): ``u`` is
     scaled along ``v`` about the box origin, direction kept), ``"fallback"`` (``v`` outside the
     range of ``B_f``, or the literal variant's singularity: the QP (44)).
 
