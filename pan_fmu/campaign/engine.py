@@ -42,6 +42,7 @@ def dask_client(workers: int = 2, scheduler: str | None = None) -> Iterator[Any]
     ValueError
         If ``workers`` < 1.
     """
+    import dask
     from distributed import Client, LocalCluster
 
     if scheduler is not None:
@@ -50,7 +51,9 @@ def dask_client(workers: int = 2, scheduler: str | None = None) -> Iterator[Any]
         return
     if workers < 1:
         raise ValueError(f"workers: must be >= 1, got {workers}")
-    with (LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+    # one task at a time per worker: a worker that dies takes only its own run with it
+    with (dask.config.set({"distributed.scheduler.worker-saturation": 1.0}),
+          LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                        dashboard_address=None, silence_logs=logging.ERROR,
                        env=WORKER_ENV) as cluster,
           Client(cluster) as client):

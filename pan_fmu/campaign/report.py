@@ -110,7 +110,11 @@ def worst_cases(rows: Sequence[dict[str, str]], headline: Headline,
 
 def plot_distributions(rows: Sequence[dict[str, str]], headlines: Sequence[Headline],
                        path: str | Path) -> Path:
-    """Box plots of each headline metric per allocator, saved as a PNG; return its path."""
+    """Box plots of each headline metric per allocator, saved as a PNG; return its path.
+
+    Infinite values (faults never recovered from) are left out of the boxes and counted under
+    the allocator's name.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -121,7 +125,10 @@ def plot_distributions(rows: Sequence[dict[str, str]], headlines: Sequence[Headl
                              squeeze=False)
     for ax, h in zip(axes[0], headlines, strict=True):
         data = [_values(rows, a, h.column) for a in allocs]
-        ax.boxplot([d if d.size else [np.nan] for d in data], tick_labels=allocs)
+        finite = [d[np.isfinite(d)] for d in data]
+        labels = [a + (f"\n{d.size - f.size} inf" if d.size > f.size else "")
+                  for a, d, f in zip(allocs, data, finite, strict=True)]
+        ax.boxplot([f if f.size else [0.0] for f in finite], tick_labels=labels)
         ax.set_title(h.label, fontsize=10)
         ax.set_ylabel(h.unit)
         ax.grid(True, alpha=0.3)

@@ -1,0 +1,137 @@
+"""Fault campaigns on a real Dask LocalCluster of two worker processes.
+
+A small scalar campaign is run straight through; the same campaign is started as the
+``pan-fmu campaign`` command, killed (SIGKILL, the whole process group, cluster included) once some
+rows are written, and resumed: the summary and the report must be those of the straight run. A
+run that raises on a worker, and a worker that dies, are recorded as failed, not lost.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import dask
+import pytest
+
+from pan_fmu.campaign.config import default_config
+from pan_fmu.campaign.driver import run
+from pan_fmu.campaign.runners import make_runner
+from pan_fmu.campaign.sampling import RunSpec, draw_runs
+from pan_fmu.campaign.store import SUMMARY
+from pan_fmu.campaign.task import execute
+
+RUNNER = "loop"
+CONFIG = dict(scenario="scalar", runs=6, seed=11, stop_time=30.0, allocators=("pan", "pinv"),
+              runner=RUNNER, timeout=120.0)
+ARGS = ["scalar", "--runs", "6", "--seed", "11", "--stop-time", "30", "--allocators",
+        "pan,pinv", "--runner", RUNNER, "--timeout", "120"]
+
+
+def _rows(out: Path) -> list[dict[str, str]]:
+    """summary.csv sorted by run_id, without the wall time (the only column that may differ)."""
+    with (out / SUMMARY).open(newline="") as fh:
+        rows = [{k: v for k, v in r.items() if k != "wall_s"} for r in csv.DictReader(fh)]
+    return sorted(rows, key=lambda r: r["run_id"])
+
+
+@pytest.fixture(scope="module")
+def straight(tmp_path_factory) -> Path:
+    """The campaign run straight through on two workers."""
+    out = tmp_path_factory.mktemp("straight")
+    result = run(default_config(**CONFIG), out, workers=2, progress=False)
+    assert (result.total, result.ran, result.failed) == (12, 12, 0)
+    return out
+
+
+def test_small_campaign_on_two_workers(straight):
+    rows = _rows(straight)
+    assert [r["run_id"] for r in rows] == [s.run_id for s in
+                                           sorted(draw_runs(default_config(**CONFIG)),
+                                                  key=lambda s: s.run_id)]
+    assert all(r["status"] == "ok" and r["error"] == "" for r in rows)
+    assert all(float(r["violations"]) == 0 for r in rows)  # no command leaves its bounds
+    report = (straight / "report.md").read_text()
+    assert "| runs | 6 | 6 |" in report and "pan-fmu run scalar --allocator" in report
+    assert (straight / "distributions.png").stat().st_size > 10_000
+
+
+def test_a_worker_computes_what_the_driver_computes(straight):
+    config = default_config(**CONFIG)
+    spec = draw_runs(config)[3]
+    local = execute(spec, make_runner(config))
+    remote = next(r for r in _rows(straight) if r["run_id"] == spec.run_id)
+    for name in make_runner(config).metric_names:
+        assert float(remote[name]) == local[name], name
+
+
+def test_killed_campaign_resumes_to_the_same_summary(straight, tmp_path):
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "pan_fmu.cli", "campaign", *ARGS, "--workers", "2",
+           "--out", str(out), "--no-progress"]
+    with (tmp_path / "log").open("w") as log:
+        proc = subprocess.Popen(cmd, stdout=log, stderr=log, start_new_session=True)
+        try:
+            deadline = time.monotonic() + 120.0
+            while time.monotonic() < deadline and proc.poll() is None:
+                summary = out / SUMMARY
+                if summary.exists() and summary.read_text().count("\n") >= 4:  # header + 3
+                    break
+                time.sleep(0.02)
+        finally:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    done = len(_rows(out))
+    assert 3 <= done < 12, (tmp_path / "log").read_text()
+    result = run(default_config(**CONFIG), out, workers=2, progress=False)
+    assert (result.total, result.ran, result.failed) == (12, 12 - done, 0)
+    assert _rows(out) == _rows(straight)
+    assert (out / "report.md").read_text() == (straight / "report.md").read_text()
+    again = run(default_config(**CONFIG), out, workers=2, progress=False)
+    assert again.ran == 0 and _rows(out) == _rows(straight)
+
+
+@dataclass(frozen=True)
+class FailingRunner:
+    """The campaign's runner, but case ``case`` raises and case ``die`` kills its worker."""
+
+    inner: object
+    case: int
+    die: int = -1
+
+    @property
+    def metric_names(self):
+        return self.inner.metric_names
+
+    @property
+    def headlines(self):
+        return self.inner.headlines
+
+    def __call__(self, spec: RunSpec) -> dict[str, float]:
+        if spec.case == self.case:
+            raise RuntimeError(f"injected failure in {spec.run_id}")
+        if spec.case == self.die:
+            os._exit(3)
+        return self.inner(spec)
+
+
+def test_a_run_that_raises_and_a_worker_that_dies_are_recorded(tmp_path):
+    config = default_config(**{**CONFIG, "runs": 4, "allocators": ("pinv",)})
+    runner = FailingRunner(make_runner(config), case=1, die=2)
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+        result = run(config, tmp_path, workers=2, progress=False, runner=runner)
+    rows = {r["run_id"]: r for r in _rows(tmp_path)}
+    assert result.failed == 2 and len(rows) == 4
+    assert rows["00001-pinv"]["status"] == "failed"
+    assert rows["00001-pinv"]["error"].startswith("RuntimeError: injected failure in 00001-pinv")
+    assert rows["00002-pinv"]["status"] == "failed"
+    assert "KilledWorker" in rows["00002-pinv"]["error"]
+    assert rows["00000-pinv"]["status"] == rows["00003-pinv"]["status"] == "ok"
+    report = (tmp_path / "report.md").read_text()
+    assert "`00001-pinv` (failed): RuntimeError: injected failure" in report
