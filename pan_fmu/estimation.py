@@ -54,6 +54,11 @@ class RLSSettings:
         Consecutive jump steps that trigger a covariance reset (0 disables the reset).
     min_regressor : float
         Updates with ||Phi||_F below this carry no information and are skipped.
+    estimate_bias : bool
+        Also estimate a slowly varying force d in y = B diag(u) w + d (the vessel's current).
+    bias_drift : float
+        Random-walk variance added to the d block of P at each update (scaled units), so d
+        tracks a drifting force faster than w moves.
     """
 
     forgetting: float = 0.98
@@ -64,6 +69,8 @@ class RLSSettings:
     jump_floor: float = 1e-6
     jump_steps: int = 3
     min_regressor: float = 1e-9
+    estimate_bias: bool = False
+    bias_drift: float = 0.0
 
     def __post_init__(self):
         if not 0.0 < self.forgetting <= 1.0:
@@ -80,12 +87,21 @@ class RLSSettings:
             raise ValueError(f"jump_floor must be >= 0, got {self.jump_floor!r}")
         if int(self.jump_steps) != self.jump_steps or self.jump_steps < 0:
             raise ValueError(f"jump_steps must be an integer >= 0, got {self.jump_steps!r}")
+        if not self.bias_drift >= 0.0:
+            raise ValueError(f"bias_drift must be >= 0, got {self.bias_drift!r}")
         if not self.min_regressor >= 0.0:
             raise ValueError(f"min_regressor must be >= 0, got {self.min_regressor!r}")
 
 
 class EffectivenessRLS:
-    """Recursive least squares of the effectiveness w in y = B diag(u) w.
+    """Recursive least squares of the effectiveness w in y = B diag(u) w (+ d).
+
+    With ``settings.estimate_bias`` the regression also estimates a slowly varying force d
+    (n,) that the observer cannot separate from B W u, y = B diag(u) w + d: on the vessel that
+    is the current k_b J^T b of (48), as large as the thrust. The regressor is then
+    [B diag(u), I]; the null-space excitation, fast and zero-mean, tells w from the slow d.
+    Internally y and B are divided by max|B|, so the covariance is in units of w whatever the
+    force units.
 
     Parameters
     ----------
@@ -105,46 +121,77 @@ class EffectivenessRLS:
     """
 
     def __init__(self, B, settings: RLSSettings | None = None, w0=None):
-        self.B = np.array(B, dtype=float)
-        if self.B.ndim != 2 or not np.all(np.isfinite(self.B)):
-            raise ValueError(f"B must be a finite 2-D array, got shape {self.B.shape}")
-        self.n, self.m = self.B.shape
+        B = np.array(B, dtype=float)
+        if B.ndim != 2 or not np.all(np.isfinite(B)) or not np.any(B):
+            raise ValueError(f"B must be a finite, nonzero 2-D array, got shape {B.shape}")
+        self.B = B
+        self.n, self.m = B.shape
+        self.scale = float(np.max(np.abs(B)))
+        self._Bs = B / self.scale
         self.settings = RLSSettings() if settings is None else settings
-        self.w = np.ones(self.m) if w0 is None else check_effectiveness("w0", w0, self.m)
-        self.P = self.settings.p0 * np.eye(self.m)
+        w = np.ones(self.m) if w0 is None else check_effectiveness("w0", w0, self.m)
+        self.size = self.m + (self.n if self.settings.estimate_bias else 0)
+        self.theta = np.concatenate([w, np.zeros(self.size - self.m)])
+        self.P = self.settings.p0 * np.eye(self.size)
         self.jump_count = 0
         self.resets = 0
 
+    @property
+    def w(self) -> np.ndarray:
+        """The effectiveness estimate w_hat (m,), in [0, 1]."""
+        return self.theta[: self.m].copy()
+
+    @property
+    def bias(self) -> np.ndarray:
+        """The estimate of d (n,), units of y (zero without ``estimate_bias``)."""
+        d = np.zeros(self.n)
+        d[: self.size - self.m] = self.theta[self.m :] * self.scale
+        return d
+
     def reset_covariance(self) -> None:
         """Reset P to p0 I (the estimate is kept)."""
-        self.P = self.settings.p0 * np.eye(self.m)
+        self.P = self.settings.p0 * np.eye(self.size)
         self.jump_count = 0
         self.resets += 1
 
-    def prediction_error(self, u: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """y - B diag(u) w_hat."""
-        return y - self.B @ (u * self.w)
+    def regressor(self, u: np.ndarray) -> np.ndarray:
+        """The scaled regressor [B diag(u), I] / max|B| (n, size)."""
+        phi = self._Bs * u
+        if self.size > self.m:
+            phi = np.hstack([phi, np.eye(self.n)])
+        return phi
+
+    def prediction_error(self, u, y) -> np.ndarray:
+        """y - B diag(u) w_hat - d_hat, units of y."""
+        u = np.asarray(u, dtype=float).reshape(self.m)
+        return np.asarray(y, dtype=float).reshape(self.n) - self.scale * (
+            self.regressor(u) @ self.theta
+        )
 
     def update(self, u, y) -> np.ndarray:
-        """Take one measurement y of the force produced by u; return the new estimate.
+        """Take one measurement y of the force produced by u; return the new estimate of w.
 
-        A non-finite ``u`` or ``y`` is skipped (the estimate is kept).
+        A non-finite ``u`` or ``y``, or a u with ||B diag(u)|| <= ``min_regressor``, is skipped
+        (the estimate is kept).
         """
         u = np.asarray(u, dtype=float).reshape(self.m)
         y = np.asarray(y, dtype=float).reshape(self.n)
         s = self.settings
-        phi = self.B * u
         if not (np.isfinite(u).all() and np.isfinite(y).all()):
-            return self.w.copy()
-        if np.linalg.norm(phi) <= s.min_regressor:
-            return self.w.copy()
-        error = y - phi @ self.w
-        self._detect_jump(error, y)
+            return self.w
+        if self.scale * np.linalg.norm(self._Bs * u) <= s.min_regressor:
+            return self.w
+        phi = self.regressor(u)
+        error = y / self.scale - phi @ self.theta
+        self._detect_jump(self.scale * error, y)
         PphiT = self.P @ phi.T
         gain = np.linalg.solve(s.forgetting * np.eye(self.n) + phi @ PphiT, PphiT.T).T
-        self.w = np.clip(self.w + gain @ error, 0.0, 1.0)
-        self.P = self._bounded((self.P - gain @ PphiT.T) / s.forgetting)
-        return self.w.copy()
+        self.theta = self.theta + gain @ error
+        self.theta[: self.m] = np.clip(self.theta[: self.m], 0.0, 1.0)
+        P = (self.P - gain @ PphiT.T) / s.forgetting
+        P[self.m :, self.m :] += s.bias_drift * np.eye(self.size - self.m)
+        self.P = self._bounded(P)
+        return self.w
 
     def _detect_jump(self, error: np.ndarray, y: np.ndarray) -> None:
         s = self.settings

@@ -3,7 +3,7 @@
 The fields read are ``time``, ``controller.v[i]``, ``allocator.u[j]``, ``allocator.w_hat[j]``,
 ``plant.w[j]`` and the tracked outputs (``plant.x``; ``plant.eta[k]``), so the same functions
 score the in-process loop (:mod:`pan_fmu.loop`), our co-simulation and a libcosim run. The
-functions take plain arrays and callables; :func:`summary` gathers them for a scenario.
+functions take plain arrays and callables; :func:`summarize` gathers them for a scenario.
 
 All rows are compared at the same instant: under Gauss-Seidel u(t_k) is the allocation of
 v(t_k), so ``v - B diag(w) u`` on one row is the allocation error of that step.
@@ -22,7 +22,7 @@ __all__ = [
     "settle_time",
     "recovery_times",
     "identification_times",
-    "summary",
+    "summarize",
 ]
 
 
@@ -150,7 +150,7 @@ def identification_times(result, fault_times, tol: float) -> list[float]:
     return [settle_time(time, error, a, b, tol) for a, b in spans]
 
 
-def summary(result: np.ndarray, scenario) -> dict[str, float]:
+def summarize(result: np.ndarray, scenario) -> dict[str, float]:
     """Every metric of one run of ``scenario`` (a ScalarScenario or VesselScenario), flat.
 
     Keys: ``iae <field>``, ``recovery <k> (s)`` and ``identified <k> (s)`` per fault k (1-based),

@@ -191,17 +191,29 @@ class VesselScenario(_Scenario):
     #: *assumption* (ours): one RK4 step per communication step (0.1 bis), as SPEC's check
     substeps: int = 1
     adaptive: bool = True
-    #: *assumption* (ours): RLS tuning for y corrupted by the current (observer error ~1e-3)
+    #: *assumption* (ours): RLS tuning. The observer's y carries the current k_b J^T b, as large
+    #: as the thrust: the RLS also estimates it as a drifting bias (``estimate_bias``,
+    #: ``bias_drift``); the eigenvalues of P stay in [1e-3, 10] (no wind-up along the directions
+    #: the slow demand cannot tell from the bias)
     rls: RLSSettings = field(
         default_factory=lambda: RLSSettings(
-            forgetting=0.99, p0=100.0, p_min=1e-2, p_max=1e4, jump_threshold=2e-3, jump_steps=3
+            forgetting=0.99,
+            p0=10.0,
+            p_min=1e-3,
+            p_max=10.0,
+            jump_threshold=0.3,
+            jump_steps=3,
+            estimate_bias=True,
+            bias_drift=0.5,
         )
     )
-    #: *assumption* (ours): excitation 5% of the half-range, fundamental period 20 steps
-    excitation: float = 0.05
+    #: *assumption* (ours): excitation 10% of the half-range, fundamental period 20 steps
+    excitation: float = 0.1
     excitation_period: float = 5.57
-    #: metrics: |eta - eta_d| (bis) below which the vessel holds its set-point; |w_hat - w|
-    recovery_tol: float = 0.02
+    #: metrics: |eta - eta_d| (bis) below which the vessel holds its set-point; |w_hat - w|.
+    #: (57) has no integral action: the current leaves a steady offset of k_b b / (K_v K_eta),
+    #: about 0.04 bis per 1e-2 of bias, hence 0.15 bis (11 m)
+    recovery_tol: float = 0.15
     identification_tol: float = 0.1
 
     @property
