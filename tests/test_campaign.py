@@ -264,3 +264,11 @@ def test_short_form_and_file_form_from_arguments():
         ["campaign", "--config", str(EXAMPLE), "--runs", "7", "--allocators", "qp", "--out", "o"])
     full = command.config_from_args(args)
     assert (full.scenario, full.runs, full.seed, full.allocators) == ("vessel", 7, 2016, ("qp",))
+
+
+def test_cli_refuses_an_output_folder_of_another_campaign(tmp_path, capsys):
+    argv = ["campaign", "scalar", "--runner", "loop", "--out", str(tmp_path)]
+    SummaryStore(tmp_path, default_config("scalar", runs=10, seed=1, runner="loop").to_dict(),
+                 ["iae"])
+    assert main(argv) == 2
+    assert "another configuration" in capsys.readouterr().err

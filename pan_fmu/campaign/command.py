@@ -83,17 +83,25 @@ def config_from_args(args: argparse.Namespace) -> CampaignConfig:
 
 
 def run_campaign(args: argparse.Namespace) -> int:
-    """Run the campaign the arguments describe; 0 when every run is ok, 1 if some failed."""
+    """Run the campaign the arguments describe.
+
+    Returns
+    -------
+    int
+        0 when every run is ok, 1 if some failed (they are in the summary with their error),
+        2 for a wrong argument or configuration, an output folder holding another campaign, or
+        unbuilt FMUs (one line on stderr).
+    """
     from pan_fmu.campaign.driver import run
 
     try:
         config = config_from_args(args)
         if args.workers < 1:
             raise ValueError(f"--workers: must be >= 1, got {args.workers}")
-    except ValueError as exc:
+        result = run(config, args.out, workers=args.workers, scheduler=args.scheduler,
+                     progress=not args.no_progress)
+    except (ValueError, FileNotFoundError) as exc:
         print(f"pan-fmu campaign: error: {exc}", file=sys.stderr)
         return 2
-    result = run(config, args.out, workers=args.workers, scheduler=args.scheduler,
-                 progress=not args.no_progress)
     print(result.describe())
     return 0 if result.failed == 0 else 1
