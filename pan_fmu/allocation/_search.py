@@ -204,7 +204,10 @@ def descent_direction(A):
     M[r] = 1.0
     b = np.zeros(r + 1)
     b[r] = 1.0
-    rho = b - M @ nnls(M, b, 8 * (k + r) + 8)
+    lam = least_squares(M, b)  # at a vertex of the min-max problem the certificate is unique
+    if np.min(lam) < 0.0:
+        lam = nnls(M, b, 8 * (k + r) + 8)
+    rho = b - M @ lam
     rho_t = rho[r]
     if rho_t <= STATIONARY_TOL:
         return np.zeros(r), True
@@ -212,8 +215,8 @@ def descent_direction(A):
 
 
 @_jit
-def equal_rate_direction(A):
-    """Return ``(z, consistent)``: minimum-norm ``z`` of ``A z = -1`` (equations (23), (31)).
+def equal_rate_direction(A, Q, y, rem, z):
+    """Fill ``z`` with the minimum-norm solution of ``A z = -1`` (equations (23), (31)).
 
     Gram-Schmidt (twice, for orthogonality) on the rows of ``A``: ``A = L Q`` with orthonormal
     rows ``Q``, then forward substitution for ``y`` in ``L y = -1`` and ``z = Q^T y``, which is
@@ -224,17 +227,19 @@ def equal_rate_direction(A):
     Parameters
     ----------
     A : ndarray, shape (k, r)
+    Q : ndarray, shape (r, r)
+        Workspace.
+    y, rem : ndarray, shape (r,)
+        Workspace.
+    z : ndarray, shape (r,)
+        Output.
 
     Returns
     -------
-    z : ndarray, shape (r,)
-    consistent : bool
-        Whether ``A z = -1`` holds.
+    bool
+        Whether ``A z = -1`` holds (consistency).
     """
     k, r = A.shape
-    Q = np.empty((min(k, r), r))
-    y = np.empty(min(k, r))
-    rem = np.empty(r)
     p = 0
     consistent = True
     for i in range(k):
@@ -252,16 +257,17 @@ def equal_rate_direction(A):
             size += abs(term)
         nrm = np.sqrt(_dot(rem, rem))
         if p < r and nrm > 1e-10 * np.sqrt(_dot(A[i], A[i])):
-            Q[p] = rem / nrm
+            for c_ in range(r):
+                Q[p, c_] = rem[c_] / nrm
             y[p] = (-1.0 - acc) / nrm
             p += 1
         elif abs(1.0 + acc) > 10.0 * SET_TOL * size:
             consistent = False
-    z = np.zeros(r)
+    z[:] = 0.0
     for j in range(p):
         for c_ in range(r):
             z[c_] += y[j] * Q[j, c_]
-    return z, consistent
+    return consistent
 
 
 @_jit
@@ -298,8 +304,13 @@ def _matvec(M, x, out, alpha):
         out[i] += alpha * acc
 
 
+def workspace_size(n: int, m: int) -> int:
+    """Length of the float workspace :func:`pan_kernel` needs for ``B_f`` of shape (n, m)."""
+    return 2 * n + 7 * m + 2 * m * m + 3 * m
+
+
 @_jit
-def search(u, N, lo, hi, literal, max_steps):
+def search(u, N, lo, hi, literal, max_steps, work):
     """Run PAN's steps (19)-(41) on ``u`` in place; return ``(code, steps, h)``.
 
     Parameters
@@ -314,6 +325,8 @@ def search(u, N, lo, hi, literal, max_steps):
         The paper read literally: no element leaves ``s``, at most ``m - k'`` steps.
     max_steps : int
         Cap of the shipped variant's steps (then code ``STALLED``).
+    work : ndarray
+        Workspace of at least ``3 m + m r + r r + 3 r`` floats.
 
     Returns
     -------
@@ -325,10 +338,13 @@ def search(u, N, lo, hi, literal, max_steps):
         Normalised l-infinity norm of ``u`` at the end.
     """
     m, r = N.shape
-    g = np.empty(m)
-    ub = np.empty(m)
-    d = np.empty(m)
-    A = np.empty((m, r))
+    g, ub, d = work[:m], work[m : 2 * m], work[2 * m : 3 * m]
+    at = 3 * m
+    A = work[at : at + m * r].reshape(m, r)
+    at += m * r
+    Q = work[at : at + r * r].reshape(r, r)
+    at += r * r
+    y, rem, z = work[at : at + r], work[at + r : at + 2 * r], work[at + 2 * r : at + 3 * r]
     h = normalise(u, lo, hi, g, ub)
     steps = 0
     cap = r if literal else max_steps
@@ -342,27 +358,29 @@ def search(u, N, lo, hi, literal, max_steps):
                 for c in range(r):
                     A[k, c] = N[q, c] / ub[q]
                 k += 1
-        z, consistent = equal_rate_direction(A[:k])
-        if not consistent:
+        if not equal_rate_direction(A[:k], Q, y, rem, z):
             if literal:
                 return (SCALED if k > r else SINGULAR), steps, h
-            z, stationary = descent_direction(A[:k])
+            zd, stationary = descent_direction(A[:k])
             if stationary:
                 return SCALED, steps, h
+            z[:] = zd
         d[:] = 0.0
         _matvec(N, z, d, 1.0)
         t_last = h - 1.0
         t = step_length(u, d, lo, hi, h)
         if t_last <= t:
-            u += t_last * d
+            for q in range(m):
+                u[q] += t_last * d[q]
             return EXACT, steps, 1.0
-        u += t * d
+        for q in range(m):
+            u[q] += t * d[q]
         h = normalise(u, lo, hi, g, ub)
     return EXACT, steps, h
 
 
 @_jit
-def pan_kernel(v, Bf, P, N, lo, hi, literal, max_steps, u, achieved):
+def pan_kernel(v, Bf, P, N, lo, hi, literal, max_steps, u, achieved, work):
     """Allocate ``v`` with PAN in the box ``[lo, hi]``; return ``(code, steps)``.
 
     Works about :func:`~pan_fmu.allocation.base.box_origin` ``o`` (zero where the box holds
@@ -384,6 +402,8 @@ def pan_kernel(v, Bf, P, N, lo, hi, literal, max_steps, u, achieved):
         Output: the allocated signals.
     achieved : ndarray, shape (n,)
         Output: ``B_f u``.
+    work : ndarray
+        Workspace of :func:`workspace_size` floats.
 
     Returns
     -------
@@ -392,28 +412,35 @@ def pan_kernel(v, Bf, P, N, lo, hi, literal, max_steps, u, achieved):
     """
     n, m = Bf.shape
     code, steps = INVALID, 0
-    origin = np.zeros(m)
+    origin, lo_o, hi_o = work[:m], work[m : 2 * m], work[2 * m : 3 * m]
+    vs, res = work[3 * m : 3 * m + n], work[3 * m + n : 3 * m + 2 * n]
     for q in range(m):
-        if not (lo[q] < 0.0 < hi[q]):
-            origin[q] = 0.5 * (lo[q] + hi[q])
-    u[:] = 0.0
+        origin[q] = 0.0 if lo[q] < 0.0 < hi[q] else 0.5 * (lo[q] + hi[q])
+        lo_o[q] = lo[q] - origin[q]
+        hi_o[q] = hi[q] - origin[q]
+        u[q] = 0.0
     finite = True
     for i in range(n):
         finite = finite and np.isfinite(v[i])
     if finite:
-        vs = v.copy()
+        vs[:] = v
         _matvec(Bf, origin, vs, -1.0)
         _matvec(P, vs, u, 1.0)
-        res = -vs
+        res[:] = 0.0
         _matvec(Bf, u, res, 1.0)
-        scale = max(np.max(np.abs(vs)), np.max(np.abs(Bf)) * np.max(np.abs(u)))
-        if np.max(np.abs(res)) > RANGE_TOL * scale:
+        err, size = 0.0, 0.0
+        for i in range(n):
+            err = max(err, abs(res[i] - vs[i]))
+            size = max(size, abs(vs[i]), abs(res[i]))
+        if err > RANGE_TOL * size:
             code = NOT_IN_RANGE
         else:
-            code, steps, h = search(u, N, lo - origin, hi - origin, literal, max_steps)
+            code, steps, h = search(u, N, lo_o, hi_o, literal, max_steps, work[3 * m + 2 * n :])
             if code == SCALED:
-                u /= h
-        u += origin
+                for q in range(m):
+                    u[q] /= h
+        for q in range(m):
+            u[q] += origin[q]
     for q in range(m):
         u[q] = min(max(u[q], lo[q]), hi[q]) if np.isfinite(u[q]) else min(max(0.0, lo[q]), hi[q])
     achieved[:] = 0.0

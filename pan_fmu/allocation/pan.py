@@ -78,13 +78,15 @@ class PANAllocator(Allocator):
             raise ValueError(f"max_steps must be >= 1, got {max_steps}")
         if not (np.isfinite(q_weight) and q_weight > 0 and np.isfinite(r_weight) and r_weight > 0):
             raise ValueError("q_weight and r_weight must be finite and > 0")
+        self._work = np.empty(_search.workspace_size(self.n, self.m))
         self._qp = (float(q_weight), float(r_weight), 1.0 / max(np.max(np.abs(self.B)), 1e-300))
 
     def _solve_safe(self, v, fac: Factorisation, lo, hi):
         """Run the kernel, which checks ``v``, clips ``u`` and computes ``achieved`` itself."""
         u, achieved = np.empty(self.m), np.empty(self.n)
         code, steps = _search.pan_kernel(
-            v, fac.Bf, fac.pinv, fac.null, lo, hi, self.literal, self.max_steps, u, achieved
+            v, fac.Bf, fac.pinv, fac.null, lo, hi, self.literal, self.max_steps, u, achieved,
+            self._work,
         )
         status = _STATUS.get(code)
         if status is not None:
