@@ -187,7 +187,12 @@ def configure_build(parser: argparse.ArgumentParser) -> None:
 
 
 def run_build(args: argparse.Namespace) -> int:
-    """Build the FMUs; print one path per line."""
+    """Build the FMUs, then the scenario archives ``scalar.ssp`` and ``vessel.ssp`` beside their
+    folder (:func:`pan_fmu.cosim.scenario_systems.pack_scenarios`); print one path per line."""
+    from pan_fmu.cosim.scenario_systems import pack_scenarios
+
     for path in build_all(args.out, force=args.force):
+        print(path)
+    for path in pack_scenarios(args.out, Path(args.out).parent):
         print(path)
     return 0

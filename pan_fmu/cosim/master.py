@@ -76,7 +76,7 @@ class CosimError(RuntimeError):
 class _Slave:
     """One instantiated FMU with its value references and preallocated buffers."""
 
-    def __init__(self, component: Component, start_time: float, stack: ExitStack):
+    def __init__(self, component: Component, stack: ExitStack):
         self.name = component.name
         self.messages = _LOGS.setdefault(self.name, deque(maxlen=_LOG_LINES))
         self.messages.clear()
@@ -97,6 +97,10 @@ class _Slave:
                              instanceName=self.name)
         self._callbacks = self._make_callbacks()
         self.call = "fmi2Instantiate"
+        self.initialised = False
+
+    def initialise(self, component: Component, start_time: float, stack: ExitStack) -> None:
+        """Instantiate, set up, set the parameters, enter and exit initialisation mode."""
         self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
         stack.callback(self._free)
         self.call = "fmi2SetDebugLogging"
@@ -131,12 +135,10 @@ class _Slave:
         for name, value in component.parameters.items():
             variable = self.variable(name, "parameters")
             self.call = f"fmi2Set{variable.type} of {name!r}"
-            if variable.type == "String":
-                value = str(value).encode("utf-8") if isinstance(value, str) else value
             setters[variable.type]([variable.valueReference], [value])
 
     def _free(self) -> None:
-        if getattr(self, "initialised", False):
+        if self.initialised:
             self.fmu.terminate()
         self.fmu.freeInstance()
 
@@ -389,15 +391,14 @@ def _run(system: System, stop_time, step_size, algorithm, record) -> np.ndarray:
 
 def _open(component: Component, start_time: float, stack: ExitStack) -> _Slave:
     """Instantiate and initialise one FMU; a failing FMI call names it at ``start_time``."""
-    slave = None
+    slave = _Slave(component, stack)
     try:
-        slave = _Slave(component, start_time, stack)
+        slave.initialise(component, start_time, stack)
     except ValueError:
         raise
     except Exception as error:
-        call = getattr(error, "function", None) or "instantiation"
-        raise CosimError(component.name, call, start_time, str(error),
-                         np.empty(0, dtype=[("time", np.float64)])) from error
+        raise _failure(slave, start_time, error,
+                       np.empty(0, dtype=[("time", np.float64)])) from error
     return slave
 
 

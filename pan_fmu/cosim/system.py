@@ -171,7 +171,7 @@ def _component(element: SsdComponent, folder: Path, ssp: str | Path) -> Componen
             f"{element.source!r}"
         )
     parameters = {
-        p.name: _parameter_value(p.type, p.value)
+        p.name: parameter_value(p.type, p.value)
         for binding in element.parameterBindings
         for parameter_set in binding.parameterValues
         for p in parameter_set.parameters
@@ -196,7 +196,7 @@ def _connection(connection, connectors: set[tuple[str, str]], ssp: str | Path) -
     return result
 
 
-def _parameter_value(kind: str, text: str) -> ParameterValue:
+def parameter_value(kind: str, text: str) -> ParameterValue:
     """Convert an SSV literal to the Python value of its type."""
     if kind == "Real":
         return float(text)

@@ -1,0 +1,123 @@
+"""The paper's two scenarios as co-simulation systems, and their SSP archives.
+
+:func:`scenario_system` wires the four FMUs of a scenario (SSP component names ``plant``,
+``observer``, ``controller``, ``allocator``, in the Gauss-Seidel order of README "Timing
+convention") as :attr:`pan_fmu.scenarios.ScalarScenario.connections` says, element by element
+(``allocator.u[2] -> plant.u[2]``). Every parameter of every FMU is written into the system with
+its value: the FMUs' start values, which the FMU slaves take from the defaults of
+:mod:`pan_fmu.scenarios` (``tests/test_cosim_scenarios.py`` checks them against the scenario
+dataclasses), and the allocator's ``measurement_delay`` of the chosen master algorithm
+(:data:`pan_fmu.adaptive.MEASUREMENT_DELAY`). The default experiment is the scenario's stop
+time and communication step.
+
+:func:`pack_scenarios` writes ``build/scalar.ssp`` and ``build/vessel.ssp`` (Gauss-Seidel
+settings, the project's default algorithm).
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from fmpy import read_model_description
+
+from pan_fmu.adaptive import MEASUREMENT_DELAY
+from pan_fmu.cosim.ssp import pack_ssp
+from pan_fmu.cosim.system import Component, Connection, ParameterValue, System, parameter_value
+from pan_fmu.scenarios import ORDER, SCENARIOS
+
+#: scenario -> SSP component name -> FMU model name (``build/fmus/<name>.fmu``)
+FMU_NAMES: dict[str, dict[str, str]] = {
+    "scalar": {"plant": "ScalarPlant", "observer": "ScalarObserver",
+               "controller": "ScalarController", "allocator": "Allocator_n1m3"},
+    "vessel": {"plant": "SupplyVessel", "observer": "VesselObserver",
+               "controller": "DPController", "allocator": "Allocator_n3m6"},
+}
+
+_ELEMENT = re.compile(r"^(?P<base>[^\[]+)(?P<index>\[.*\])?$")
+
+
+def start_values(fmu: str | Path) -> dict[str, ParameterValue]:
+    """Every parameter of an FMU with its start value, typed, in modelDescription order."""
+    description = read_model_description(str(fmu), validate=False)
+    return {v.name: parameter_value(v.type, v.start) for v in description.modelVariables
+            if v.causality == "parameter" and v.start is not None}
+
+
+def _elements(fmu: Path, causality: str) -> dict[str, list[str]]:
+    """Base name -> structured element names (``u`` -> ``u[1]``, ``u[2]``...) of a causality."""
+    out: dict[str, list[str]] = {}
+    for v in read_model_description(str(fmu), validate=False).modelVariables:
+        if v.causality == causality:
+            out.setdefault(_ELEMENT.match(v.name)["base"], []).append(v.name)
+    return out
+
+
+def scenario_system(name: str, fmu_dir: str | Path, algorithm: str = "gauss-seidel") -> System:
+    """The system of scenario ``name`` over the FMUs in ``fmu_dir``.
+
+    Parameters
+    ----------
+    name : {"scalar", "vessel"}
+        The scenario of :data:`pan_fmu.scenarios.SCENARIOS`.
+    fmu_dir : str or Path
+        Folder with the FMUs of :data:`FMU_NAMES` (``build/fmus``).
+    algorithm : {"gauss-seidel", "jacobi"}
+        Master algorithm the allocator's ``measurement_delay`` is set for.
+
+    Returns
+    -------
+    System
+        Components in :data:`pan_fmu.scenarios.ORDER`, every parameter given, connections
+        element by element, default experiment of the scenario.
+
+    Raises
+    ------
+    ValueError
+        For an unknown scenario or algorithm, a missing FMU, or a connection whose two ends
+        have different sizes.
+
+    Examples
+    --------
+    >>> system = scenario_system("scalar", "build/fmus")              # doctest: +SKIP
+    >>> str(system.connections[0])                                     # doctest: +SKIP
+    'allocator.u[1] -> plant.u[1]'
+    """
+    if name not in SCENARIOS:
+        raise ValueError(f"scenario must be one of {sorted(SCENARIOS)}, not {name!r}")
+    if algorithm not in MEASUREMENT_DELAY:
+        raise ValueError(f"algorithm must be one of {sorted(MEASUREMENT_DELAY)}, not {algorithm!r}")
+    scenario = SCENARIOS[name]()
+    sources = {c: Path(fmu_dir) / f"{FMU_NAMES[name][c]}.fmu" for c in ORDER}
+    for component, source in sources.items():
+        if not source.is_file():
+            raise ValueError(f"fmu_dir: the {component} FMU {source} is missing (pan-fmu build)")
+    components = []
+    for component in ORDER:
+        parameters = start_values(sources[component])
+        if component == "allocator":
+            parameters["measurement_delay"] = MEASUREMENT_DELAY[algorithm]
+        components.append(Component(component, sources[component], parameters))
+    connections = []
+    for (target, variable), (source, output) in scenario.connections.items():
+        ends = _elements(sources[target], "input")[variable]
+        starts = _elements(sources[source], "output")[output]
+        if len(ends) != len(starts):
+            raise ValueError(f"{source}.{output} has {len(starts)} elements, "
+                             f"{target}.{variable} {len(ends)}")
+        connections += [Connection(source, s, target, e) for s, e in zip(starts, ends, strict=True)]
+    return System(name, tuple(components), tuple(connections), 0.0,
+                  float(scenario.stop_time), float(scenario.step))
+
+
+def pack_scenarios(fmu_dir: str | Path, out_dir: str | Path,
+                   algorithm: str = "gauss-seidel") -> list[Path]:
+    """Write ``<out_dir>/scalar.ssp`` and ``<out_dir>/vessel.ssp`` from the FMUs in ``fmu_dir``.
+
+    Returns
+    -------
+    list of Path
+        The archives written.
+    """
+    return [pack_ssp(scenario_system(name, fmu_dir, algorithm), Path(out_dir) / f"{name}.ssp")
+            for name in SCENARIOS]
