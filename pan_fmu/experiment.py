@@ -46,7 +46,6 @@ from fmpy.util import write_csv
 from tqdm import tqdm
 
 from pan_fmu import figures
-from pan_fmu.adaptive import MEASUREMENT_DELAY
 from pan_fmu.report import write_report
 from pan_fmu.scenarios import SCENARIOS
 
@@ -120,16 +119,15 @@ class RunSettings:
         return max(1, round(stop / base.step))
 
     def parameters(self) -> dict[str, dict[str, object]]:
-        """FMU parameter values these settings give, by component then variable."""
-        model = self.model
-        parameters: dict[str, dict[str, object]] = {
-            "allocator": {"method": self.allocator, "adaptive": self.adaptive,
-                          "excitation": float(model.excitation),
-                          "measurement_delay": MEASUREMENT_DELAY[self.algorithm]},
-        }
-        if self.scenario == "vessel":
-            parameters["plant"] = {"seed": self.seed}
-        return parameters
+        """FMU parameter values of this run, by component then variable.
+
+        The allocator's ``method``, ``adaptive``, ``excitation`` and the ``measurement_delay``
+        the master's algorithm implies; the plant's fault table and (vessel) current ``seed``;
+        the controller's reference (:func:`pan_fmu.campaign.parameters.run_parameters`).
+        """
+        from pan_fmu.campaign.parameters import run_parameters
+
+        return run_parameters(self.model, self.allocator, self.algorithm)
 
     def describe(self) -> dict[str, object]:
         """The settings as a table for the report."""
