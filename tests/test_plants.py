@@ -1,0 +1,241 @@
+"""The plants, observers, controllers and fault schedules of the closed loop (pan_fmu, no FMI)."""
+
+from __future__ import annotations
+
+import pickle
+
+import control
+import numpy as np
+import pytest
+
+from pan_fmu.blocks import variables
+from pan_fmu.faults import FaultEvent, FaultSchedule, scalar_faults, vessel_faults
+from pan_fmu.positioning import DPController, paper_reference
+from pan_fmu.scalar import ScalarController, ScalarObserver, ScalarPlant, SquareWave, zoh
+from pan_fmu.vessel import (
+    B_VESSEL,
+    D_VESSEL,
+    M_VESSEL,
+    BisScaling,
+    SupplyVessel,
+    VesselObserver,
+    coriolis,
+    rotation,
+)
+
+RNG = np.random.default_rng(20161)
+
+
+# ------------------------------------------------------------------------------------ faults
+def test_paper_fault_schedules():
+    faults = scalar_faults()
+    assert faults.effectiveness(179.999).tolist() == [1, 1, 1]
+    assert faults.effectiveness(180.0).tolist() == [1, 1, 0]
+    assert faults.effectiveness(320.0).tolist() == [1, 0.5, 0]
+    vessel = vessel_faults()
+    assert vessel.effectiveness(61.2).tolist() == [1] * 6
+    assert vessel.effectiveness(61.3).tolist() == [1, 0, 0.5, 1, 1, 1]
+
+
+def test_stuck_and_loss_events_combine():
+    faults = FaultSchedule.from_events(
+        3, [FaultEvent(5.0, 0, 0.5), FaultEvent(10.0, 2, 1.0, stuck_at=-2.0)]
+    )
+    u = np.array([1.0, 1.0, 1.0])
+    assert faults.applied(1.0, u).tolist() == [1.0, 1.0, 1.0]
+    assert faults.applied(6.0, u).tolist() == [0.5, 1.0, 1.0]
+    assert faults.applied(11.0, u).tolist() == [0.5, 1.0, -2.0]
+    assert faults.effectiveness(11.0).tolist() == [0.5, 1.0, 1.0]
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [
+        ({"times": [2.0, 1.0], "effectiveness": [[1.0], [1.0]]}, "times"),
+        ({"times": [1.0], "effectiveness": [[1.5]]}, "effectiveness"),
+        ({"times": [1.0], "effectiveness": [[1.0, 1.0]], "stuck": [[1.0]]}, "stuck"),
+    ],
+)
+def test_fault_schedule_rejects_bad_tables(kwargs, name):
+    with pytest.raises(ValueError, match=name):
+        FaultSchedule(**kwargs)
+
+
+# ------------------------------------------------------------------------------------ scalar
+def test_scalar_plant_is_the_exact_zoh_of_the_state_space():
+    plant = ScalarPlant(x0=0.7, faults=FaultSchedule.healthy(3))
+    assert control.poles(plant.system) == pytest.approx([1.2])
+    u = np.array([0.3, -1.0, 2.0])
+    x = plant.step(0.0, 0.25, u).x
+    exact = np.exp(1.2 * 0.25) * 0.7 + (np.exp(1.2 * 0.25) - 1.0) / 1.2 * u.sum()
+    assert x == pytest.approx(exact, rel=1e-13)
+
+
+def test_scalar_plant_splits_steps_at_faults():
+    """One step of 1 s across the fault at 180 s equals ten steps of 0.1 s."""
+    u = np.array([1.0, 2.0, 3.0])
+    coarse, fine = ScalarPlant(x0=1.0), ScalarPlant(x0=1.0)
+    coarse.x = fine.x = 1.0
+    coarse.step(179.55, 1.0, u)
+    for k in range(10):
+        fine.step(179.55 + 0.1 * k, 0.1, u)
+    assert coarse.x == pytest.approx(fine.x, rel=1e-12)
+
+
+def test_scalar_observer_recovers_the_achieved_force_exactly():
+    """Across the fault at 180 s, y equals B W u of each step (W changes on the grid)."""
+    plant, observer = ScalarPlant(x0=0.3), ScalarObserver(x0=0.3)
+    plant.t = 178.0
+    for k in range(40):
+        t = 178.0 + 0.1 * k
+        u = RNG.uniform(-5, 5, 3)
+        x = plant.step(t, 0.1, u).x
+        y = observer.step(t, 0.1, x, u).y[0]
+        assert y == pytest.approx(float(plant.faults.effectiveness(t + 1e-9) @ u), abs=1e-9)
+
+
+def test_scalar_closed_loop_poles():
+    """Continuous pole A + K = -1; the sampled loop pole, by python-control, is inside |z| < 1."""
+    A, K, h = 1.2, -2.2, 0.1
+    continuous = control.feedback(control.ss(A, 1.0, 1.0, 0.0), -K)
+    assert control.poles(continuous) == pytest.approx([-1.0])
+    Ad, Bd = zoh(A, np.ones(1), h)
+    sampled = control.feedback(control.ss(Ad, Bd, 1.0, 0.0, h), -K)
+    (pole,) = control.poles(sampled)
+    assert pole == pytest.approx(Ad + Bd[0] * K) and abs(pole) < 1.0
+
+
+def test_scalar_controller_feedforward_and_reference():
+    ctrl = ScalarController(reference=SquareWave(2.0, 70.0))
+    assert ctrl.outputs.v.tolist() == [0.0]
+    v = ctrl.step(0.0, 0.1, 2.0).v[0]
+    assert v == pytest.approx(-1.2 * 2.0)  # x = r: only the feed-forward holds it
+    assert SquareWave(2.0, 70.0)(40.0) == -2.0
+
+
+# ------------------------------------------------------------------------------------ vessel
+def test_bis_scaling_units_and_time_scale():
+    bis = BisScaling()
+    assert bis.time == pytest.approx(np.sqrt(76.2 / 9.81))
+    assert 0.2785 / bis.time == pytest.approx(0.1, abs=2e-4)  # the paper's Ts is 0.1 bis
+    assert 557.0 / bis.time == pytest.approx(200.0, rel=2e-3)
+    assert bis.eta_to_si(np.array([2.0, 0.0, np.pi])).tolist() == [152.4, 0.0, np.pi]
+    speed = np.sqrt(9.81 * 76.2)
+    assert bis.nu_to_si(np.ones(3)) == pytest.approx([speed, speed, np.sqrt(9.81 / 76.2)])
+    with pytest.raises(ValueError, match="L"):
+        BisScaling(L=-1.0)
+
+
+def test_coriolis_is_the_printed_matrix_and_skew():
+    nu = np.array([0.3, -0.2, 0.05])
+    C = coriolis(M_VESSEL, nu)
+    printed = np.array(
+        [
+            [0, 0, -1.8902 * nu[1] + 0.0744 * nu[2]],
+            [0, 0, 1.1274 * nu[0]],
+            [1.8902 * nu[1] - 0.0744 * nu[2], -1.1274 * nu[0], 0],
+        ]
+    )
+    assert C == pytest.approx(printed)
+    assert C + C.T == pytest.approx(np.zeros((3, 3)))
+    assert rotation(0.4).T @ rotation(0.4) == pytest.approx(np.eye(3))
+
+
+def test_vessel_coasts_down_without_thrust_or_current():
+    vessel = SupplyVessel(nu0=(0.1, 0.05, 0.01), bias_gain=0.0)
+    energy = [0.5 * vessel.nu @ M_VESSEL @ vessel.nu]
+    for k in range(50):
+        vessel.step(0.2785 * k, 0.2785, np.zeros(6))
+        energy.append(0.5 * vessel.nu @ M_VESSEL @ vessel.nu)
+    assert np.all(np.diff(energy) < 0.0)
+
+
+def test_vessel_rk4_converges_with_substeps():
+    u = np.array([1.0, 0.5, -0.3, 0.2, 0.8, -1.0])
+    runs = {}
+    for substeps in (1, 2, 16):
+        vessel = SupplyVessel(seed=4, substeps=substeps)
+        for k in range(200):
+            vessel.step(0.2785 * k, 0.2785, u)
+        runs[substeps] = vessel.state
+    err1 = np.abs(runs[1] - runs[16]).max()
+    err2 = np.abs(runs[2] - runs[16]).max()
+    assert err1 < 1e-4 * np.abs(runs[16]).max()
+    assert err2 < err1 / 8.0  # fourth order
+
+
+def test_vessel_seed_gives_the_same_current_bit_for_bit():
+    def bias(seed):
+        vessel = SupplyVessel(seed=seed)
+        for k in range(100):
+            vessel.step(0.2785 * k, 0.2785, np.zeros(6))
+        return vessel.bias
+
+    assert np.array_equal(bias(7), bias(7))
+    assert not np.allclose(bias(7), bias(8))
+
+
+def test_vessel_observer_error_is_the_current():
+    """Without current y = B W u to the quadrature error; with it, y - B W u = k_b J^T b."""
+    u_seq = RNG.uniform(-1, 1, (300, 6))
+    for gain in (0.0, 1e-3):
+        vessel = SupplyVessel(bias_gain=gain, seed=3, faults=FaultSchedule.healthy(6))
+        observer = VesselObserver()
+        errors, currents = [], []
+        for k, u in enumerate(u_seq):
+            t = 0.2785 * k
+            b0, psi0 = vessel.bias, vessel.eta[2]
+            out = vessel.step(t, 0.2785, u)
+            y = observer.step(t, 0.2785, out.eta, out.nu, u).y
+            errors.append(y - B_VESSEL @ (vessel.faults.effectiveness(t) * u))
+            current = rotation(psi0).T @ b0 + rotation(out.eta[2]).T @ vessel.bias
+            currents.append(0.1 * current)
+        errors, currents = np.array(errors), np.array(currents)
+        scale = np.abs(B_VESSEL).max()
+        assert np.abs(errors - currents).max() < 1e-3 * scale
+        if gain:
+            assert np.abs(errors).max() > 0.05 * scale  # the current is there, and large
+
+
+def test_dp_closed_loop_poles_are_stable():
+    """Linearised at rest with V achieved: eta' = nu, M nu' = -D nu + K_v (K_eta e - nu)."""
+    K_v, K_eta = 0.75 * np.eye(3), 0.063 * np.eye(3)
+    M_inv = np.linalg.inv(M_VESSEL)
+    A = np.block([[np.zeros((3, 3)), np.eye(3)], [-M_inv @ K_v @ K_eta, -M_inv @ (D_VESSEL + K_v)]])
+    poles = control.poles(control.ss(A, np.zeros((6, 1)), np.eye(6), 0.0))
+    assert np.all(poles.real < 0.0)
+
+
+def test_dp_controller_law_57():
+    ctrl = DPController()
+    eta, nu = np.array([1.0, 0.5, 0.3]), np.array([0.1, 0.0, 0.01])
+    v = ctrl.step(100.0, 0.2785, eta, nu).v
+    expected = 0.75 * (rotation(0.3).T @ (0.063 * (np.array([2.0, 0.0, 0.0]) - eta)) - nu)
+    assert v == pytest.approx(expected)
+    assert paper_reference()(279.0).tolist() == [2.0, 2.0, np.pi]
+
+
+# ------------------------------------------------------------------------------------ blocks
+@pytest.mark.parametrize(
+    ("block", "args", "name"),
+    [
+        (ScalarPlant(), (0.0, 0.1, [1.0, np.nan, 0.0]), "u"),
+        (ScalarPlant(), (0.0, -0.1, [1.0, 1.0, 1.0]), "h"),
+        (SupplyVessel(), (0.0, 0.2785, np.ones(5)), "u"),
+        (VesselObserver(), (0.0, 0.2785, np.zeros(3), [np.inf, 0, 0], np.zeros(6)), "nu"),
+        (DPController(), (np.nan, 0.2785, np.zeros(3), np.zeros(3)), "t"),
+    ],
+)
+def test_blocks_reject_bad_inputs_naming_them(block, args, name):
+    with pytest.raises(ValueError, match=rf"^{name} "):
+        block.step(*args)
+
+
+def test_blocks_pickle_mid_run_and_continue_identically():
+    vessel = SupplyVessel(seed=5)
+    vessel.step(0.0, 0.2785, np.ones(6))
+    copy = pickle.loads(pickle.dumps(vessel))
+    a = vessel.step(0.2785, 0.2785, np.ones(6))
+    b = copy.step(0.2785, 0.2785, np.ones(6))
+    assert variables(a) == variables(b)
+    assert list(variables(ScalarPlant(x0=2.0).outputs)) == ["x", "w[1]", "w[2]", "w[3]"]
