@@ -423,7 +423,7 @@ def compare(scenario: str, out: str | Path, allocators: Sequence[str] = ALLOCATO
               if k not in ("allocator", "excitation")}
     shared["excitation"] = " and ".join(sorted({f"{s.model.excitation:g}" for s in runs.values()}))
     shared["runs"] = ", ".join(labelled)
-    return write_report(out / "report.md", f"{scenario} scenario, every allocator", shared,
+    return write_report(out / "report.md", f"{scenario} scenario: {', '.join(allocators)}", shared,
                         metrics, paths, [METRICS_NOTE])
 
 
@@ -536,6 +536,7 @@ def _guarded(command: str, work: Callable[[], Path], partial: Path | None = None
         return _fail(command, error, 1)
     except ValueError as error:
         return _fail(command, error, 2)
+    print(report.read_text(encoding="utf-8"))
     print(f"pan-fmu {command}: wrote {report.parent}/ (report: {report})", file=sys.stderr)
     return 0
 
@@ -559,7 +560,8 @@ def run_compare(args: argparse.Namespace) -> int:
                                                args.build_dir, **_options(args)))
 
 
-#: the phases of ``pan-fmu demo``, in order: name -> the command it runs (out: the demo's folder)
+#: the phases of ``pan-fmu demo``, in order: name -> its command line (``extra``: the options
+#: the demo passes on to the comparisons)
 DEMO_PHASES: dict[str, Callable[[Path, list[str]], list[str]]] = {
     "build": lambda out, extra: ["build"],
     "vessel": lambda out, extra: ["compare", "vessel", "--out", str(out / "vessel"), *extra],
@@ -606,6 +608,12 @@ def configure_demo(parser: argparse.ArgumentParser) -> None:
                                              f"{','.join(DEMO_PHASES)} (default all, in order)")
     parser.add_argument("--stop-time", type=_number(float, 0.0, True), metavar="T",
                         help="stop time of the comparisons (s); default each scenario's")
+    parser.add_argument("--allocators", type=_allocator_list, default=ALLOCATORS,
+                        metavar="LIST", help="allocators of the comparisons, comma-separated "
+                                             "(default all)")
+    parser.add_argument("--build-dir", type=Path, default=BUILD_DIR, metavar="DIR",
+                        help="where the comparisons find scalar.ssp and vessel.ssp (default "
+                             "build, where the build phase puts them)")
 
 
 def run_demo(args: argparse.Namespace) -> int:
@@ -614,7 +622,9 @@ def run_demo(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    extra = [] if args.stop_time is None else ["--stop-time", repr(args.stop_time)]
+    extra = ["--allocators", ",".join(args.allocators), "--build-dir", str(args.build_dir)]
+    if args.stop_time is not None:
+        extra += ["--stop-time", repr(args.stop_time)]
     for number, phase in enumerate(args.phases, start=1):
         argv = DEMO_PHASES[phase](out, extra)
         print(f"[demo {number}/{len(args.phases)}] pan-fmu {' '.join(argv)}", file=sys.stderr)
@@ -625,6 +635,18 @@ def run_demo(args: argparse.Namespace) -> int:
             print(f"pan-fmu demo: phase {phase!r} failed (exit status {status})",
                   file=sys.stderr)
             return status
-    print(f"pan-fmu demo: done; reports under {out}/ (vessel/report.md, scalar/report.md, "
-          "bench.log)", file=sys.stderr)
+    index = _write_index(out, args.phases)
+    print(f"pan-fmu demo: done; everything is listed in {index}", file=sys.stderr)
     return 0
+
+
+def _write_index(out: Path, phases: Sequence[str]) -> Path:
+    """``out/index.md``: a link to each phase's report (comparisons) and log."""
+    lines = ["# pan-fmu demo", ""]
+    for phase in phases:
+        report = out / phase / "report.md"
+        links = [f"[report]({phase}/report.md)"] if report.is_file() else []
+        lines.append(f"- {phase}: " + ", ".join([*links, f"[log]({phase}.log)"]))
+    path = out / "index.md"
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
