@@ -4,6 +4,9 @@ from pythonfmu.default_experiment import DefaultExperiment
 
 from pan_fmu.allocator_slave import AllocatorSlave
 from pan_fmu.scenarios import ScalarScenario
+from pan_fmu.slave import balance_module_references
+
+balance_module_references(globals())
 
 
 class Allocator_n1m3(AllocatorSlave):

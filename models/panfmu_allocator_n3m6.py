@@ -4,7 +4,9 @@ from pythonfmu.default_experiment import DefaultExperiment
 
 from pan_fmu.allocator_slave import AllocatorSlave
 from pan_fmu.scenarios import VesselScenario
-from pan_fmu.slave import FORCE_UNITS
+from pan_fmu.slave import FORCE_UNITS, balance_module_references
+
+balance_module_references(globals())
 
 
 class Allocator_n3m6(AllocatorSlave):

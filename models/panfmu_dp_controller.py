@@ -8,12 +8,21 @@ from pythonfmu.default_experiment import DefaultExperiment
 
 from pan_fmu import positioning
 from pan_fmu.scenarios import VesselScenario
-from pan_fmu.slave import ETA_UNITS, FORCE_UNITS, NU_UNITS, BlockSlave
+from pan_fmu.slave import (
+    ETA_UNITS,
+    FORCE_UNITS,
+    NU_UNITS,
+    BlockSlave,
+    balance_module_references,
+)
 from pan_fmu.slave_tables import declare_reference, reference
 
 SCENARIO = VesselScenario()
 #: rows of the reference table (the paper's (58) uses three)
 REFERENCE_ROWS = 8
+
+
+balance_module_references(globals())
 
 
 class DPController(BlockSlave):

@@ -8,9 +8,12 @@ from pythonfmu.default_experiment import DefaultExperiment
 
 from pan_fmu import scalar
 from pan_fmu.scenarios import ScalarScenario
-from pan_fmu.slave import BlockSlave
+from pan_fmu.slave import BlockSlave, balance_module_references
 
 SCENARIO = ScalarScenario()
+
+
+balance_module_references(globals())
 
 
 class ScalarObserver(BlockSlave):

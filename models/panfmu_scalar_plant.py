@@ -9,12 +9,15 @@ from pythonfmu.default_experiment import DefaultExperiment
 
 from pan_fmu import scalar
 from pan_fmu.scenarios import ScalarScenario
-from pan_fmu.slave import BlockSlave
+from pan_fmu.slave import BlockSlave, balance_module_references
 from pan_fmu.slave_tables import FAULT_PARAMETERS, declare_faults, fault_schedule
 
 SCENARIO = ScalarScenario()
 #: rows of the fault table (the paper's schedule (45) uses two)
 FAULT_ROWS = 6
+
+
+balance_module_references(globals())
 
 
 class ScalarPlant(BlockSlave):

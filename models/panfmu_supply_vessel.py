@@ -9,12 +9,15 @@ from pythonfmu.default_experiment import DefaultExperiment
 
 from pan_fmu import vessel
 from pan_fmu.scenarios import VesselScenario
-from pan_fmu.slave import ETA_UNITS, NU_UNITS, BlockSlave
+from pan_fmu.slave import ETA_UNITS, NU_UNITS, BlockSlave, balance_module_references
 from pan_fmu.slave_tables import FAULT_PARAMETERS, declare_faults, fault_schedule
 
 SCENARIO = VesselScenario()
 #: rows of the fault table (the paper's schedule (56) uses one)
 FAULT_ROWS = 6
+
+
+balance_module_references(globals())
 
 
 class SupplyVessel(BlockSlave):

@@ -8,9 +8,18 @@ from pythonfmu.default_experiment import DefaultExperiment
 
 from pan_fmu import vessel
 from pan_fmu.scenarios import VesselScenario
-from pan_fmu.slave import ETA_UNITS, FORCE_UNITS, NU_UNITS, BlockSlave
+from pan_fmu.slave import (
+    ETA_UNITS,
+    FORCE_UNITS,
+    NU_UNITS,
+    BlockSlave,
+    balance_module_references,
+)
 
 SCENARIO = VesselScenario()
+
+
+balance_module_references(globals())
 
 
 class VesselObserver(BlockSlave):

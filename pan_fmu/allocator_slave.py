@@ -23,15 +23,13 @@ from pan_fmu.slave import BlockSlave, Unit
 
 __all__ = ["AllocatorSlave"]
 
-#: RLS settings, each an FMU parameter ``rls_<field>``
-RLS_FIELDS = {
-    "forgetting": ("1", "RLS forgetting factor lambda in (0, 1]"),
-    "p0": ("1", "RLS initial and reset covariance p0 (P = p0 I)"),
-    "p_min": ("1", "RLS lower bound on the eigenvalues of P"),
-    "p_max": ("1", "RLS upper bound on the eigenvalues of P"),
-    "jump_threshold": (None, "RLS prediction-error norm that counts as a jump (units of y)"),
-    "jump_steps": (None, "RLS consecutive jumps that reset the covariance (0: never)"),
-    "min_regressor": (None, "RLS regressor norm below which an update is skipped"),
+#: descriptions of the RLS settings; every field of RLSSettings is an FMU parameter rls_<field>
+RLS_DESCRIPTIONS = {
+    "forgetting": "RLS forgetting factor lambda in (0, 1]",
+    "p0": "RLS initial and reset covariance p0 (P = p0 I)",
+    "p_min": "RLS lower bound on the eigenvalues of P",
+    "p_max": "RLS upper bound on the eigenvalues of P",
+    "jump_steps": "RLS consecutive jumps that reset the covariance (0: never)",
 }
 
 
@@ -62,8 +60,12 @@ class AllocatorSlave(BlockSlave):
         self.parameter("umax", sc.umax * ones, "1", "upper bound of each actuator command")
         self.parameter("method", "pan", None, "allocation method: " + " | ".join(ALLOCATORS))
         self.parameter("adaptive", sc.adaptive, None, "estimate w by RLS (false: w_hat = w0)")
-        for name, (unit, description) in RLS_FIELDS.items():
-            self.parameter(f"rls_{name}", getattr(sc.rls, name), unit, description)
+        for field in dataclasses.fields(RLSSettings):
+            value = np.array(getattr(sc.rls, field.name))
+            description = RLS_DESCRIPTIONS.get(
+                field.name, f"RLS setting {field.name} (pan_fmu.estimation.RLSSettings)")
+            self.parameter(f"rls_{field.name}", value, "1" if value.dtype.kind == "f" else None,
+                           description)
         self.parameter("excitation", sc.excitation, "1",
                        "null-space excitation amplitude, fraction of the half-range (0: off)")
         self.parameter("excitation_period", sc.excitation_period, "s",
@@ -83,6 +85,8 @@ class AllocatorSlave(BlockSlave):
                     depends_on=depends, integer=True)
 
     def make_block(self, p):
+        if p["method"] not in ALLOCATORS:
+            raise ValueError(f"method must be one of {sorted(ALLOCATORS)}, got {p['method']!r}")
         return AdaptiveAllocator(
             p["B"], p["umin"], p["umax"], method=p["method"], adaptive=p["adaptive"],
             rls=_rls_settings(p), excitation=p["excitation"],
@@ -94,7 +98,7 @@ class AllocatorSlave(BlockSlave):
 def _rls_settings(p: dict[str, Any]) -> RLSSettings:
     """The RLS settings of the ``rls_*`` parameters; a ValueError names the parameter."""
     try:
-        return RLSSettings(**{name: p[f"rls_{name}"] for name in RLS_FIELDS})
+        return RLSSettings(**{f.name: p[f"rls_{f.name}"] for f in dataclasses.fields(RLSSettings)})
     except ValueError as exc:
         message = str(exc)
         for field in dataclasses.fields(RLSSettings):

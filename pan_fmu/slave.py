@@ -29,6 +29,7 @@ their variables in ``__init__`` and implement :meth:`BlockSlave.make_block`.
 from __future__ import annotations
 
 import base64
+import ctypes
 import pickle
 from typing import Any, ClassVar
 from xml.etree.ElementTree import Element, SubElement
@@ -42,6 +43,7 @@ from pan_fmu.blocks import variables
 
 __all__ = [
     "BlockSlave", "UNITS", "Unit", "ETA_UNITS", "NU_UNITS", "FORCE_UNITS", "element_names",
+    "balance_module_references",
 ]
 
 #: a unit name, None for a variable without a unit, or one name per column (last index)
@@ -82,6 +84,18 @@ def element_names(name: str, shape: tuple[int, ...]) -> list[tuple[str, tuple[in
         (name + ("[" + ",".join(str(i + 1) for i in index) + "]" if shape else ""), index)
         for index in np.ndindex(*shape)
     ]
+
+
+def balance_module_references(namespace: dict) -> None:
+    """Give back the reference to a slave script's globals that PythonFMU's binary takes away.
+
+    On every ``fmi2Instantiate``, PythonFMU 0.7's binary executes the slave script again in the
+    module's globals and then releases a reference to that dict it never owned; after a few
+    instances of one FMU in a process the module's globals are freed and the host crashes. A
+    slave script calls this once at top level (``balance_module_references(globals())``): each
+    re-execution then adds back the reference the binary releases.
+    """
+    ctypes.pythonapi.Py_IncRef(ctypes.py_object(namespace))
 
 
 def _variable_type(value: np.ndarray) -> type:

@@ -1,0 +1,425 @@
+"""The built FMUs, loaded through FMPy: validity, interface, equivalence with the library blocks,
+FMU state, several instances, bad parameters, non-finite inputs, self-containment."""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description, simulate_fmu
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
+from fmpy.logging import addLoggerProxy
+from fmpy.util import read_csv, write_csv
+from fmpy.validation import validate_fmu
+
+from pan_fmu.adaptive import AdaptiveAllocator
+from pan_fmu.allocation import ALLOCATORS
+from pan_fmu.blocks import variables
+from pan_fmu.build import build_all
+from pan_fmu.scenarios import ScalarScenario, VesselScenario
+
+FMU_NAMES = {
+    "Allocator_n1m3", "Allocator_n3m6", "DPController", "ScalarController", "ScalarObserver",
+    "ScalarPlant", "SupplyVessel", "VesselObserver",
+}
+SCALAR, VESSEL = ScalarScenario(), VesselScenario()
+FMI_ERROR, FMI_WARNING = 3, 1
+
+
+@pytest.fixture(scope="session")
+def fmus(tmp_path_factory) -> dict[str, Path]:
+    """Every FMU, built once per test session into a temporary folder."""
+    return {path.stem: path for path in build_all(tmp_path_factory.mktemp("fmus"))}
+
+
+class Instance:
+    """One FMU instance through FMPy's FMU2Slave, with its log and the status of each call."""
+
+    def __init__(self, path: Path, name: str = "instance", unzip: str | None = None):
+        self.md = read_model_description(str(path))
+        self.unzip = unzip or extract(str(path))
+        self.vars = {v.name: v for v in self.md.modelVariables}
+        self.log: list[tuple[int, str]] = []
+        self.calls: list[str] = []
+        self.fmu = FMU2Slave(
+            guid=self.md.guid, unzipDirectory=self.unzip, instanceName=name,
+            modelIdentifier=self.md.coSimulation.modelIdentifier, fmiCallLogger=self.calls.append,
+        )
+        self.callbacks = fmi2CallbackFunctions()
+        self.callbacks.logger = fmi2CallbackLoggerTYPE(self._logger)
+        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(ctypes.CDLL(None).calloc)
+        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(ctypes.CDLL(None).free)
+        addLoggerProxy(ctypes.byref(self.callbacks))
+        self.fmu.instantiate(callbacks=self.callbacks)
+
+    def _logger(self, env, instance, status, category, message):
+        self.log.append((status, message.decode()))
+
+    def start(self, **parameters) -> None:
+        """Set up, set parameters (base name -> value, array or scalar), initialise."""
+        self.fmu.setupExperiment(startTime=0.0)
+        self.fmu.enterInitializationMode()
+        for name, value in parameters.items():
+            self.set(name, value)
+        self.fmu.exitInitializationMode()
+
+    def names(self, base: str) -> list[str]:
+        return [n for n in self.vars if n == base or n.startswith(base + "[")]
+
+    def set(self, base: str, value) -> None:
+        names = self.names(base)
+        kind = self.vars[names[0]].type
+        refs = [self.vars[n].valueReference for n in names]
+        if kind == "String":
+            self.fmu.setString(refs, [value])
+            return
+        cast = {"Real": float, "Integer": int, "Boolean": bool}[kind]
+        setter = {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger,
+                  "Boolean": self.fmu.setBoolean}[kind]
+        setter(refs, [cast(v) for v in np.ravel(value)])
+
+    def get(self, base: str) -> np.ndarray:
+        names = self.names(base)
+        kind = self.vars[names[0]].type
+        getter = self.fmu.getReal if kind == "Real" else self.fmu.getInteger
+        return np.array(getter([self.vars[n].valueReference for n in names]))
+
+    def step(self, t: float, h: float, **inputs) -> None:
+        for name, value in inputs.items():
+            self.set(name, value)
+        self.fmu.doStep(t, h)
+
+    def outputs(self) -> dict[str, float]:
+        out = [v for v in self.md.modelVariables if v.causality == "output"]
+        real = [v for v in out if v.type == "Real"]
+        integer = [v for v in out if v.type == "Integer"]
+        values = dict(zip([v.name for v in real],
+                          self.fmu.getReal([v.valueReference for v in real]), strict=True))
+        if integer:
+            values.update(zip([v.name for v in integer],
+                              self.fmu.getInteger([v.valueReference for v in integer]),
+                              strict=True))
+        return values
+
+    def close(self) -> None:
+        self.fmu.terminate()
+        self.fmu.freeInstance()
+
+
+def last_status(instance: Instance, function: str) -> str:
+    """The status FMPy's call logger recorded for the last call of ``function``."""
+    return [line for line in instance.calls if line.startswith(function)][-1].rsplit(" ", 1)[-1]
+
+
+# --- what the library says the FMUs must reproduce --------------------------------------------
+
+def scalar_inputs(rng, k):
+    return {"u": rng.uniform(-5, 5, 3)}
+
+
+def vessel_inputs(rng, k):
+    return {"u": rng.uniform(-1, 1, 6)}
+
+
+CASES = {
+    # FMU -> (library block factory, random inputs, step, parameters set on the FMU)
+    "ScalarPlant": (lambda: SCALAR.replace(x0=0.3).make_plant(), scalar_inputs, 0.1,
+                    {"x0": 0.3}),
+    "ScalarObserver": (SCALAR.make_observer,
+                       lambda rng, k: {"x": rng.normal(), "u": rng.uniform(-5, 5, 3)}, 0.1, {}),
+    "ScalarController": (SCALAR.make_controller, lambda rng, k: {"x": rng.normal(0, 3)}, 0.1, {}),
+    "SupplyVessel": (lambda: VESSEL.replace(seed=7).make_plant(), vessel_inputs, 0.2785,
+                     {"seed": 7}),
+    "VesselObserver": (VESSEL.make_observer,
+                       lambda rng, k: {"eta": rng.normal(size=3), "nu": rng.normal(0, .1, 3),
+                                       "u": rng.uniform(-1, 1, 6)}, 0.2785, {}),
+    "DPController": (VESSEL.make_controller,
+                     lambda rng, k: {"eta": rng.normal(size=3), "nu": rng.normal(0, .1, 3)},
+                     0.2785, {}),
+}
+
+
+def allocator_inputs(n, scale):
+    def inputs(rng, k):
+        return {"v": rng.normal(0, scale, n), "y": rng.normal(0, scale, n)}
+    return inputs
+
+
+for _method in ALLOCATORS:
+    CASES[f"Allocator_n1m3:{_method}"] = (
+        lambda m=_method: SCALAR.make_allocator(m), allocator_inputs(1, 6.0), 0.1,
+        {"method": _method})
+    CASES[f"Allocator_n3m6:{_method}"] = (
+        lambda m=_method: VESSEL.make_allocator(m), allocator_inputs(3, 0.01), 0.2785,
+        {"method": _method})
+
+
+def run_pair(path: Path, block, make_inputs, h, parameters, steps=60, seed=1):
+    """Step the FMU and the library block side by side; return the largest difference."""
+    fmu = Instance(path)
+    fmu.start(**parameters)
+    rng = np.random.default_rng(seed)
+    assert fmu.outputs() == pytest.approx(variables(block.outputs), rel=0, abs=0)
+    worst = 0.0
+    for k in range(steps):
+        inputs = make_inputs(rng, k)
+        expected = variables(block.step(k * h, h, **inputs))
+        fmu.step(k * h, h, **inputs)
+        got = fmu.outputs()
+        assert set(got) == set(expected)
+        worst = max(worst, max(abs(got[n] - expected[n]) for n in expected))
+    fmu.close()
+    return worst
+
+
+# --- tests ------------------------------------------------------------------------------------
+
+def test_every_fmu_is_built_and_valid(fmus):
+    assert set(fmus) == FMU_NAMES
+    for name, path in fmus.items():
+        assert validate_fmu(str(path)) == [], name
+
+
+def test_interface_units_descriptions_and_structure(fmus):
+    for name, path in fmus.items():
+        md = read_model_description(str(path))
+        by_index = {i: v for i, v in enumerate(md.modelVariables, start=1)}
+        for v in md.modelVariables:
+            assert v.description, f"{name}.{v.name} has no description"
+            physical = v.type == "Real" and v.causality in {"input", "output"}
+            assert not physical or v.unit, f"{name}.{v.name} has no unit"
+        outputs = {u.variable.name: {d.name for d in u.dependencies} for u in md.outputs}
+        initial = {u.variable.name for u in md.initialUnknowns}
+        assert initial == set(outputs)
+        inputs = {v.name.split("[")[0] for v in md.modelVariables if v.causality == "input"}
+        bases = {n: {d.split("[")[0] for d in deps} for n, deps in outputs.items()}
+        if name in {"ScalarPlant", "SupplyVessel"}:
+            assert all(not deps for deps in bases.values()), name
+        elif "Observer" in name:
+            assert all(deps == inputs - {"u"} for deps in bases.values()), name
+        else:
+            assert all(deps == inputs for deps in bases.values()), name
+        assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
+        assert by_index  # indices resolve (FMPy resolved dependencies by index above)
+
+
+def test_units_are_defined_with_bis_factors(fmus):
+    md = read_model_description(str(fmus["SupplyVessel"]))
+    units = {u.name: u.baseUnit for u in md.unitDefinitions}
+    assert units["bis.length"].factor == pytest.approx(76.2)
+    assert units["bis.velocity"].factor == pytest.approx(np.sqrt(9.81 * 76.2))
+    eta = {v.name: v.unit for v in md.modelVariables if v.name.startswith("eta[")}
+    assert eta == {"eta[1]": "bis.length", "eta[2]": "bis.length", "eta[3]": "rad"}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_fmu_matches_library_block_step_for_step(fmus, case):
+    make_block, make_inputs, h, parameters = CASES[case]
+    worst = run_pair(fmus[case.split(":")[0]], make_block(), make_inputs, h, parameters)
+    assert worst == 0.0
+
+
+def test_simulate_fmu_with_csv_inputs(fmus, tmp_path):
+    t = np.arange(0.0, 3.0, 0.1)
+    for name in ("ScalarPlant", "ScalarController", "Allocator_n1m3"):
+        md = read_model_description(str(fmus[name]))
+        inputs = [v.name for v in md.modelVariables if v.causality == "input"]
+        rows = np.zeros(t.size, dtype=[("time", float)] + [(n, float) for n in inputs])
+        rows["time"] = t
+        for n in inputs:
+            rows[n] = np.sin(t)
+        csv = tmp_path / f"{name}.csv"
+        write_csv(str(csv), rows)
+        result = simulate_fmu(str(fmus[name]), stop_time=2.0, output_interval=0.1,
+                              input=read_csv(str(csv)))
+        assert result["time"][-1] == pytest.approx(2.0)
+        for field in result.dtype.names[1:]:
+            assert np.all(np.isfinite(result[field])), (name, field)
+    for name in ("SupplyVessel", "ScalarObserver"):
+        result = simulate_fmu(str(fmus[name]), stop_time=1.0)
+        assert result.size > 1
+
+
+@pytest.mark.parametrize("name,steps_h,parameters", [
+    ("Allocator_n3m6", 0.2785, {"method": "pan", "excitation": 0.05}),
+    ("SupplyVessel", 0.2785, {"seed": 3}),
+    ("ScalarPlant", 0.1, {"x0": 1.0}),
+])
+def test_state_save_step_restore_gives_the_same_numbers(fmus, name, steps_h, parameters):
+    fmu = Instance(fmus[name])
+    fmu.start(**parameters)
+    inputs = [i for i in fmu.vars if fmu.vars[i].causality == "input"]
+    rng = np.random.default_rng(5)
+    feed = rng.uniform(-0.01, 0.01, (60, len(inputs)))
+
+    def run(k0, k1):
+        trace = []
+        for k in range(k0, k1):
+            fmu.fmu.setReal([fmu.vars[i].valueReference for i in inputs], list(feed[k]))
+            fmu.fmu.doStep(k * steps_h, steps_h)
+            trace.append(fmu.outputs())
+        return trace
+
+    run(0, 20)
+    state = fmu.fmu.getFMUstate()
+    serialized = fmu.fmu.serializeFMUstate(state)
+    first = run(20, 40)
+    fmu.fmu.setFMUstate(state)
+    assert run(20, 40) == first
+    fmu.fmu.freeFMUstate(state)
+    fmu.close()
+    other = Instance(fmus[name], name="restored")
+    other.start(**parameters)
+    restored = other.fmu.deSerializeFMUstate(serialized)
+    other.fmu.setFMUstate(restored)
+    fmu = other
+    assert run(20, 40) == first
+    other.close()
+
+
+def test_state_covers_the_rls_covariance(fmus):
+    """Restoring a state taken before the fault was learned forgets what was learned since."""
+    fmu = Instance(fmus["Allocator_n1m3"])
+    fmu.start(method="pinv", excitation=0.3)
+    rng = np.random.default_rng(0)
+    state = fmu.fmu.getFMUstate()
+    w_true = np.array([1.0, 0.5, 0.0])
+    u = np.zeros(3)
+    for k in range(200):
+        v = rng.uniform(-5, 5, 1)
+        fmu.step(0.1 * k, 0.1, v=v, y=[float(np.dot(w_true, u))])
+        u = fmu.get("u")
+    learned = fmu.get("w_hat")
+    assert np.abs(learned - w_true).max() < 0.05
+    fmu.fmu.setFMUstate(state)
+    fmu.step(0.0, 0.1, v=[1.0], y=[0.0])
+    assert np.allclose(fmu.get("w_hat"), 1.0)
+    fmu.close()
+
+
+def test_several_fmus_and_instances_in_one_process(fmus):
+    """Two allocator instances with different settings, the other size, and the plants, in turn."""
+    pairs = [
+        (Instance(fmus["Allocator_n1m3"], "a"), {"method": "pan"}, SCALAR.make_allocator("pan")),
+        (Instance(fmus["Allocator_n1m3"], "b"), {"method": "qp", "umax": [2.0, 3.0, 4.0]},
+         AdaptiveAllocator(SCALAR.B_matrix, SCALAR.umin, [2.0, 3.0, 4.0], method="qp",
+                           rls=SCALAR.rls, excitation=SCALAR.excitation,
+                           excitation_period=SCALAR.excitation_period)),
+        (Instance(fmus["Allocator_n3m6"], "c"), {}, VESSEL.make_allocator("pan")),
+        (Instance(fmus["ScalarPlant"], "d"), {}, SCALAR.make_plant()),
+        (Instance(fmus["SupplyVessel"], "e"), {}, VESSEL.make_plant()),
+    ]
+    for fmu, parameters, _ in pairs:
+        fmu.start(**parameters)
+    rng = np.random.default_rng(2)
+    for k in range(30):
+        for fmu, _, block in pairs:
+            inputs = {name: rng.normal(0, 0.5, fmu.get(name).size)
+                      for name in ("v", "y", "u") if fmu.names(name)
+                      and fmu.vars[fmu.names(name)[0]].causality == "input"}
+            expected = variables(block.step(0.1 * k, 0.1, **inputs))
+            fmu.step(0.1 * k, 0.1, **inputs)
+            assert fmu.outputs() == expected
+    for fmu, _, _ in pairs:
+        fmu.close()
+
+
+@pytest.mark.parametrize("name,parameter,value,named", [
+    ("Allocator_n1m3", "umin", [6.0, -5.0, -5.0], "umin"),
+    ("Allocator_n3m6", "B", np.where(np.eye(3, 6) > 0, np.nan, VESSEL.B_matrix), "B[1,1]"),
+    ("Allocator_n1m3", "rls_forgetting", 1.5, "rls_forgetting"),
+    ("Allocator_n1m3", "rls_forgetting", 0.0, "rls_forgetting"),
+    ("Allocator_n1m3", "method", "simplex", "method"),
+    ("ScalarPlant", "fault_count", 99, "fault_count"),
+    ("ScalarPlant", "fault_w", np.full((6, 3), 2.0), "fault_w"),
+    ("DPController", "ref_time", [0.0, 0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0], "ref_time"),
+    ("SupplyVessel", "substeps", 0, "substeps"),
+])
+def test_bad_parameter_is_fmi2error_naming_it(fmus, name, parameter, value, named):
+    fmu = Instance(fmus[name])
+    with pytest.raises(FMICallException, match="status 3"):
+        fmu.start(**{parameter: value})
+    errors = [message for status, message in fmu.log if status == FMI_ERROR]
+    assert errors and named in errors[0], fmu.log
+    with pytest.raises(FMICallException, match="status 3"):
+        fmu.fmu.doStep(0.0, 0.1)
+    fmu.close()
+
+
+def test_non_finite_allocator_inputs_give_safe_outputs_a_status_and_a_log(fmus):
+    fmu = Instance(fmus["Allocator_n3m6"])
+    fmu.start()
+    fmu.step(0.0, 0.2785, v=[0.01, 0.0, 0.0], y=[0.0, 0.0, 0.0])
+    for k, (v, y) in enumerate([([np.nan, 0.0, 0.0], [0.0] * 3), ([np.inf, -np.inf, 0.0],
+                                [np.nan] * 3), ([0.01, 0.0, 0.0], [np.inf, 0.0, 0.0])], start=1):
+        fmu.step(k * 0.2785, 0.2785, v=v, y=y)
+        u = fmu.get("u")
+        assert np.all(np.isfinite(u)) and np.all(np.abs(u) <= 1.0)
+        assert np.all(np.isfinite(fmu.get("w_hat")))
+        assert last_status(fmu, "fmi2DoStep") == "WARNING"
+        assert "non-finite input" in fmu.log[-1][1] and fmu.log[-1][0] == FMI_WARNING
+    assert fmu.get("status")[0] == 0  # v finite again: exact
+    fmu.close()
+    fmu = Instance(fmus["Allocator_n1m3"])
+    fmu.start()
+    fmu.step(0.0, 0.1, v=[np.nan], y=[0.0])
+    assert fmu.get("status")[0] == 3
+    fmu.close()
+
+
+@pytest.mark.parametrize("name,inputs", [
+    ("ScalarPlant", {"u": [np.nan, np.inf, 1.0]}),
+    ("SupplyVessel", {"u": [np.nan, -np.inf, 0.5, 0.5, 0.5, 0.5]}),
+    ("ScalarController", {"x": np.nan}),
+    ("DPController", {"eta": [np.nan, 0.0, 0.0], "nu": [0.0, np.inf, 0.0]}),
+    ("VesselObserver", {"eta": [0.0] * 3, "nu": [np.nan] * 3, "u": [0.0] * 6}),
+])
+def test_non_finite_inputs_are_held_with_a_warning(fmus, name, inputs):
+    fmu = Instance(fmus[name])
+    fmu.start()
+    fmu.step(0.0, 0.1, **{k: np.zeros(np.size(v)) for k, v in inputs.items()})
+    fmu.step(0.1, 0.1, **inputs)
+    assert all(np.isfinite(value) for value in fmu.outputs().values())
+    assert last_status(fmu, "fmi2DoStep") == "WARNING"
+    assert any(status == FMI_WARNING and "non-finite input" in m for status, m in fmu.log)
+    fmu.close()
+
+
+HOST_SCRIPT = """
+import json, sys
+sys.meta_path[:] = [f for f in sys.meta_path if "editable" not in type(f).__module__.lower()]
+sys.path[:] = [p for p in sys.path if "/lib/python" in p]
+from fmpy import simulate_fmu
+before = set(sys.modules)
+result = simulate_fmu(sys.argv[1], stop_time=1.0)
+import pan_fmu
+new = {name.split(".")[0] for name in set(sys.modules) - before}
+print(json.dumps({"pan_fmu": pan_fmu.__file__, "modules": sorted(new),
+                  "finite": bool(all(abs(result[f][-1]) < 1e300 for f in result.dtype.names))}))
+"""
+
+
+def test_fmu_runs_from_its_own_resources_without_the_installed_package(fmus, tmp_path):
+    """The pan_fmu code an FMU imports is the copy in its resources, not the installed one."""
+    script = tmp_path / "host.py"
+    script.write_text(textwrap.dedent(HOST_SCRIPT))
+    for name in ("ScalarPlant", "Allocator_n3m6"):
+        done = subprocess.run([sys.executable, str(script), str(fmus[name])], cwd=tmp_path,
+                              capture_output=True, text=True, timeout=120)
+        assert done.returncode == 0, done.stderr
+        report = json.loads(done.stdout.strip().splitlines()[-1])
+        assert "/resources/pan_fmu/" in report["pan_fmu"], report
+        assert report["finite"]
