@@ -337,6 +337,18 @@ def test_several_fmus_and_instances_in_one_process(fmus):
         fmu.close()
 
 
+def test_many_instances_of_one_fmu_one_after_another(fmus):
+    """PythonFMU's binary releases a reference to the script's globals per instance (see
+    pan_fmu.slave.balance_module_references): without the fix the third instance crashed."""
+    unzip = extract(str(fmus["Allocator_n1m3"]))
+    for k in range(12):
+        fmu = Instance(fmus["Allocator_n1m3"], name=f"i{k}", unzip=unzip)
+        fmu.start()
+        fmu.step(0.0, 0.1, v=[1.0], y=[0.0])
+        assert fmu.get("status")[0] == 0
+        fmu.close()
+
+
 @pytest.mark.parametrize("name,parameter,value,named", [
     ("Allocator_n1m3", "umin", [6.0, -5.0, -5.0], "umin"),
     ("Allocator_n3m6", "B", np.where(np.eye(3, 6) > 0, np.nan, VESSEL.B_matrix), "B[1,1]"),
@@ -412,6 +424,7 @@ print(json.dumps({"pan_fmu": pan_fmu.__file__, "modules": sorted(new),
 """
 
 
+@pytest.mark.slow
 def test_fmu_runs_from_its_own_resources_without_the_installed_package(fmus, tmp_path):
     """The pan_fmu code an FMU imports is the copy in its resources, not the installed one."""
     script = tmp_path / "host.py"

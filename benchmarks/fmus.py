@@ -1,0 +1,107 @@
+"""Per-step cost of each FMU through FMPy, against the library block it wraps.
+
+``python benchmarks/fmus.py [--steps N]`` builds the FMUs (incrementally, into build/fmus) and
+prints, for each FMU, the median and p99 wall time of one communication step as a master does
+it (setReal of the inputs, doStep, getReal of the outputs) and of the bare ``block.step`` of the
+same library block in the same run, and their ratio (the FMI overhead of PythonFMU + FMPy).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+
+from pan_fmu.build import build_all
+from pan_fmu.scenarios import ScalarScenario, VesselScenario
+
+SCALAR, VESSEL = ScalarScenario(), VesselScenario()
+#: FMU -> (library block, communication step (s), input scale)
+CASES = {
+    "ScalarPlant": (SCALAR.make_plant, 0.1, 5.0),
+    "ScalarObserver": (SCALAR.make_observer, 0.1, 1.0),
+    "ScalarController": (SCALAR.make_controller, 0.1, 1.0),
+    "Allocator_n1m3": (lambda: SCALAR.make_allocator("pan"), 0.1, 5.0),
+    "SupplyVessel": (VESSEL.make_plant, 0.2785, 1.0),
+    "VesselObserver": (VESSEL.make_observer, 0.2785, 0.1),
+    "DPController": (VESSEL.make_controller, 0.2785, 0.1),
+    "Allocator_n3m6": (lambda: VESSEL.make_allocator("pan"), 0.2785, 0.01),
+}
+
+
+def _stats(samples: list[float]) -> tuple[float, float]:
+    values = np.array(samples) * 1e6
+    return float(np.median(values)), float(np.percentile(values, 99))
+
+
+def time_fmu(path, h: float, inputs: np.ndarray) -> list[float]:
+    """Wall time of setReal(inputs) + doStep + getReal(outputs), one sample per step."""
+    md = read_model_description(str(path))
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)), instanceName="bench",
+                    modelIdentifier=md.coSimulation.modelIdentifier)
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    ins = [v.valueReference for v in md.modelVariables if v.causality == "input"]
+    outs = [v.valueReference for v in md.modelVariables
+            if v.causality == "output" and v.type == "Real"]
+    samples = []
+    for k, row in enumerate(inputs):
+        start = time.perf_counter()
+        fmu.setReal(ins, list(row[: len(ins)]))
+        fmu.doStep(k * h, h)
+        fmu.getReal(outs)
+        samples.append(time.perf_counter() - start)
+    fmu.terminate()
+    fmu.freeInstance()
+    return samples
+
+
+def time_block(block, h: float, inputs: np.ndarray, names: list[tuple[str, int]]) -> list[float]:
+    """Wall time of block.step with the same inputs, split as the FMU's inputs are."""
+    samples = []
+    for k, row in enumerate(inputs):
+        kwargs, offset = {}, 0
+        for name, size in names:
+            kwargs[name] = row[offset] if size == 0 else row[offset:offset + size]
+            offset += max(size, 1)
+        start = time.perf_counter()
+        block.step(k * h, h, **kwargs)
+        samples.append(time.perf_counter() - start)
+    return samples
+
+
+def input_layout(path) -> list[tuple[str, int]]:
+    """(base name, size; 0 for a scalar) of the FMU's inputs, in value-reference order."""
+    layout: dict[str, int] = {}
+    for v in read_model_description(str(path)).modelVariables:
+        if v.causality == "input":
+            base = v.name.split("[")[0]
+            layout[base] = layout.get(base, -1) + 1 if "[" in v.name else 0
+    return [(name, size + 1 if size else 0) for name, size in layout.items()]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=2000, help="steps per FMU (default 2000)")
+    args = parser.parse_args()
+    fmus = {path.stem: path for path in build_all()}
+    rng = np.random.default_rng(0)
+    print(f"{'FMU':18} {'FMU med us':>11} {'FMU p99 us':>11} {'lib med us':>11} "
+          f"{'lib p99 us':>11} {'ratio':>7}")
+    for name, (make_block, h, scale) in CASES.items():
+        layout = input_layout(fmus[name])
+        width = sum(max(size, 1) for _, size in layout)
+        inputs = rng.uniform(-scale, scale, (args.steps, width))
+        fmu_med, fmu_p99 = _stats(time_fmu(fmus[name], h, inputs))
+        lib_med, lib_p99 = _stats(time_block(make_block(), h, inputs, layout))
+        print(f"{name:18} {fmu_med:11.1f} {fmu_p99:11.1f} {lib_med:11.1f} {lib_p99:11.1f} "
+              f"{fmu_med / lib_med:7.2f}")
+
+
+if __name__ == "__main__":
+    main()
