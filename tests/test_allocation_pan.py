@@ -1,0 +1,156 @@
+"""PAN on the paper's named cases, the search's special cases, and both kernel paths."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from pan_fmu.allocation import _search, make_allocator
+from pan_fmu.allocation.direct import min_linf_lp
+
+SCALAR_B = np.array([[1.0, 1.0, 1.0]])
+VESSEL_B = 1e-3 * np.array(
+    [[13, 13, 0, 0, 0, 0], [0, 0, 11.6, 11.6, 6, 6.7], [0, 0, -4.6, -4.6, 2.7, 2.2]]
+)
+VESSEL_FAULT = np.array([1.0, 0.0, 0.5, 1.0, 1.0, 1.0])  # (56)
+SCALAR_FAULT = np.array([1.0, 0.5, 0.0])  # (45), t >= 320 s
+
+
+@pytest.mark.parametrize(
+    ("v", "u", "status", "steps"),
+    [
+        (3.0, [2.4, 1.2, 0.0], "exact", 0),  # the pseudo-inverse (11) is inside the box
+        (7.0, [5.0, 4.0, 0.0], "exact", 1),  # one step, stopped at the bound (41)
+        (-7.0, [-5.0, -4.0, 0.0], "exact", 1),
+        (7.5, [5.0, 5.0, 0.0], "exact", 1),  # the whole capacity
+        (10.0, [5.0, 5.0, 0.0], "scaled", 2),  # infeasible: (42)-(43)
+    ],
+)
+def test_scalar_plant_with_the_papers_last_fault(v, u, status, steps):
+    r = make_allocator("pan", SCALAR_B, -5.0, 5.0).allocate([v], SCALAR_FAULT)
+    assert r.status == status
+    np.testing.assert_allclose(r.u, u, atol=1e-12)
+    assert r.iterations == steps
+    assert r.achieved[0] == pytest.approx(min(abs(v), 7.5) * np.sign(v), rel=1e-12)
+
+
+def vessel_demands(count=400, seed=3):
+    rng = np.random.default_rng(seed)
+    return rng.normal(size=(count, 3)) * np.array([0.012, 0.015, 0.006])
+
+
+@pytest.mark.parametrize("w", [VESSEL_FAULT, np.ones(6)], ids=["fault-56", "no-fault-twins"])
+def test_vessel_exact_whenever_attainable(w):
+    """With W = I the twin thrusters make N_fs rank deficient; the search goes on regardless."""
+    pan = make_allocator("pan", VESSEL_B, -1.0, 1.0)
+    Bf = VESSEL_B * w
+    seen = set()
+    for v in vessel_demands():
+        r = pan.allocate(v, w)
+        _, t, _ = min_linf_lp(Bf, v, -np.ones(6), np.ones(6))
+        seen.add((r.status, t <= 1.0))
+        if t <= 1.0:
+            assert r.status == "exact"
+            np.testing.assert_allclose(r.achieved, v, rtol=0, atol=1e-9 * np.abs(v).max())
+        else:
+            assert r.status == "scaled"
+        if w[1] == 0.0:
+            assert abs(r.u[1]) < 1e-15  # the lost main propeller is never commanded
+    assert {("exact", True), ("scaled", False)} <= seen
+
+
+def test_vessel_search_takes_steps_and_literal_variant_agrees_when_it_succeeds():
+    shipped = make_allocator("pan", VESSEL_B, -1.0, 1.0)
+    literal = make_allocator("pan", VESSEL_B, -1.0, 1.0, literal=True)
+    steps = []
+    for v in vessel_demands(200, seed=4):
+        a, b = shipped.allocate(v, VESSEL_FAULT), literal.allocate(v, VESSEL_FAULT)
+        steps.append(a.iterations)
+        if b.status == "exact":
+            assert a.status == "exact"
+            np.testing.assert_allclose(a.u, b.u, atol=1e-12)
+    assert max(steps) >= 2
+
+
+def test_box_excluding_zero_is_searched_about_its_centre():
+    pan = make_allocator("pan", SCALAR_B, 1.0, 5.0)
+    r = pan.allocate([6.0])
+    assert r.status == "exact"
+    np.testing.assert_allclose(r.u, [2.0, 2.0, 2.0])
+    r = pan.allocate([2.0])  # below the least attainable 3: scaled about the centre
+    assert r.status == "scaled"
+    np.testing.assert_allclose(r.u, [1.0, 1.0, 1.0])
+
+
+def test_demand_outside_the_range_falls_back_to_qp44():
+    pan = make_allocator("pan", VESSEL_B, -1.0, 1.0)
+    r = pan.allocate([0.01, 0.0, 0.0], w=[0.0, 0.0, 1.0, 1.0, 1.0, 1.0])  # no surge thruster
+    assert r.status == "fallback"
+    assert np.all(np.abs(r.u) <= 1.0)
+    assert r.achieved[0] == 0.0
+
+
+def test_literal_variant_singularity_goes_to_qp44():
+    """An inconsistent N_fs with k <= m - k' is the paper's singularity (section 3.3)."""
+    B = np.array([[1.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    literal = make_allocator("pan", B, -1.0, 1.0, literal=True)
+    r = literal.allocate([1.0, 1.5])  # actuator 3 alone must give 1.5 > 1: its N row is zero
+    assert r.status == "fallback"
+    shipped = make_allocator("pan", B, -1.0, 1.0).allocate([1.0, 1.5])
+    assert shipped.status == "scaled"
+    np.testing.assert_allclose(shipped.achieved, np.array([1.0, 1.5]) / 1.5)
+
+
+def test_stalled_search_finishes_with_the_exact_lp():
+    """With max_steps=1 the search is cut short: the LP finish still solves it exactly."""
+    pan = make_allocator("pan", VESSEL_B, -1.0, 1.0, max_steps=1)
+    for v in vessel_demands(100, seed=5):
+        r = pan.allocate(v, VESSEL_FAULT)
+        _, t, _ = min_linf_lp(VESSEL_B * VESSEL_FAULT, v, -np.ones(6), np.ones(6))
+        assert r.status == ("exact" if t <= 1.0 else "scaled")
+
+
+KERNEL_SCRIPT = """
+import json, sys
+import numpy as np
+from pan_fmu.allocation import make_allocator
+cases = json.loads(sys.stdin.read())
+out = []
+for B, lo, hi, w, v, literal in cases:
+    r = make_allocator("pan", np.array(B), lo, hi, literal=literal).allocate(v, w)
+    out.append([r.u.tolist(), r.status, r.iterations])
+print(json.dumps(out))
+"""
+
+
+def _kernel_cases():
+    rng = np.random.default_rng(9)
+    cases = []
+    for k in range(30):
+        n, m = int(rng.integers(1, 5)), int(rng.integers(5, 10))
+        B = rng.normal(size=(n, m))
+        B[:, 1] = B[:, 0]
+        cases.append([B.tolist(), -1.0, 1.0, rng.uniform(0, 1, m).tolist(),
+                      (rng.normal(size=n) * 2).tolist(), bool(k % 2)])
+    return cases
+
+
+def test_uncompiled_kernel_gives_the_compiled_numbers():
+    """The same source without numba's compiler (NUMBA_DISABLE_JIT=1) gives the same answers."""
+    cases = _kernel_cases()
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+    proc = subprocess.run([sys.executable, "-c", KERNEL_SCRIPT], input=json.dumps(cases),
+                          capture_output=True, text=True, env=env, check=True)
+    uncompiled = json.loads(proc.stdout)
+    statuses = set()
+    for (B, lo, hi, w, v, literal), (u, status, iterations) in zip(cases, uncompiled, strict=True):
+        r = make_allocator("pan", np.array(B), lo, hi, literal=literal).allocate(v, w)
+        np.testing.assert_allclose(r.u, u, atol=1e-10)
+        assert (r.status, r.iterations) == (status, iterations)
+        statuses.add(status)
+    assert {"exact", "scaled"} <= statuses
+    if _search.HAVE_NUMBA:
+        assert _search.pan_kernel.signatures  # the in-process path really is compiled
