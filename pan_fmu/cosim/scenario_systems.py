@@ -4,11 +4,11 @@
 ``observer``, ``controller``, ``allocator``, in the Gauss-Seidel order of README "Timing
 convention") as :attr:`pan_fmu.scenarios.ScalarScenario.connections` says, element by element
 (``allocator.u[2] -> plant.u[2]``). Every parameter of every FMU is written into the system with
-its value: the FMUs' start values, which the FMU slaves take from the defaults of
-:mod:`pan_fmu.scenarios` (``tests/test_cosim_scenarios.py`` checks them against the scenario
-dataclasses), and the allocator's ``measurement_delay`` of the chosen master algorithm
-(:data:`pan_fmu.adaptive.MEASUREMENT_DELAY`). The default experiment is the scenario's stop
-time and communication step.
+its value: the value the FMU's slave (``models/``) takes from the defaults of
+:mod:`pan_fmu.scenarios` (:func:`slave_parameters`; ``tests/test_cosim_scenarios.py`` checks
+them against the scenario dataclasses), and the allocator's ``measurement_delay`` of the
+chosen master algorithm (:data:`pan_fmu.adaptive.MEASUREMENT_DELAY`). The default experiment
+is the scenario's stop time and communication step.
 
 :func:`pack_scenarios` writes ``build/scalar.ssp`` and ``build/vessel.ssp`` (Gauss-Seidel
 settings, the project's default algorithm).
@@ -16,15 +16,22 @@ settings, the project's default algorithm).
 
 from __future__ import annotations
 
+import importlib.util
 import re
+import zipfile
 from pathlib import Path
 
+import numpy as np
 from fmpy import read_model_description
 
 from pan_fmu.adaptive import MEASUREMENT_DELAY
 from pan_fmu.cosim.ssp import pack_ssp
-from pan_fmu.cosim.system import Component, Connection, ParameterValue, System, parameter_value
+from pan_fmu.cosim.system import Component, Connection, ParameterValue, System
 from pan_fmu.scenarios import ORDER, SCENARIOS
+from pan_fmu.slave import element_names
+
+#: the FMU slave scripts
+MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
 
 #: scenario -> SSP component name -> FMU model name (``build/fmus/<name>.fmu``)
 FMU_NAMES: dict[str, dict[str, str]] = {
@@ -37,11 +44,36 @@ FMU_NAMES: dict[str, dict[str, str]] = {
 _ELEMENT = re.compile(r"^(?P<base>[^\[]+)(?P<index>\[.*\])?$")
 
 
-def start_values(fmu: str | Path) -> dict[str, ParameterValue]:
-    """Every parameter of an FMU with its start value, typed, in modelDescription order."""
+def slave_parameters(fmu: str | Path) -> dict[str, ParameterValue]:
+    """Every parameter of a pan-fmu FMU with the exact value its slave gives it.
+
+    The slave class (the modelDescription's ``modelName``) is instantiated from the FMU's
+    script in ``models/`` (``resources/slavemodule.txt`` names it), as PythonFMU does at build
+    time; its parameters are the scenario defaults. (The modelDescription's start values are
+    those values printed to 16 significant digits by PythonFMU, not always the same float.)
+
+    Raises
+    ------
+    ValueError
+        If the script is missing or declares other parameters than the FMU (a stale build).
+    """
     description = read_model_description(str(fmu), validate=False)
-    return {v.name: parameter_value(v.type, v.start) for v in description.modelVariables
-            if v.causality == "parameter" and v.start is not None}
+    with zipfile.ZipFile(fmu) as zf:
+        module_name = zf.read("resources/slavemodule.txt").decode("utf-8").strip()
+    script = MODELS_DIR / f"{module_name}.py"
+    if not script.is_file():
+        raise ValueError(f"fmu {fmu}: its slave script {script} is missing")
+    spec = importlib.util.spec_from_file_location(module_name, script)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    slave = getattr(module, description.modelName)(instance_name="ssp")
+    values = {element: np.asarray(value)[index].item()
+              for name, value in slave.parameters().items()
+              for element, index in element_names(name, np.shape(value))}
+    declared = [v.name for v in description.modelVariables if v.causality == "parameter"]
+    if sorted(values) != sorted(declared):
+        raise ValueError(f"fmu {fmu}: its parameters differ from those of {script}: rebuild it")
+    return {name: values[name] for name in declared}
 
 
 def _elements(fmu: Path, causality: str) -> dict[str, list[str]]:
@@ -94,7 +126,7 @@ def scenario_system(name: str, fmu_dir: str | Path, algorithm: str = "gauss-seid
             raise ValueError(f"fmu_dir: the {component} FMU {source} is missing (pan-fmu build)")
     components = []
     for component in ORDER:
-        parameters = start_values(sources[component])
+        parameters = slave_parameters(sources[component])
         if component == "allocator":
             parameters["measurement_delay"] = MEASUREMENT_DELAY[algorithm]
         components.append(Component(component, sources[component], parameters))
