@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +17,7 @@ import pytest
 from pan_fmu.campaign import command
 from pan_fmu.campaign.config import default_config, load_config, parse_config
 from pan_fmu.campaign.report import Headline, distribution_table, reproduce_command, worst_cases
+from pan_fmu.campaign.runners import make_runner
 from pan_fmu.campaign.sampling import Fault, draw_case, draw_runs
 from pan_fmu.campaign.store import SummaryStore
 from pan_fmu.campaign.task import execute
@@ -272,3 +274,26 @@ def test_cli_refuses_an_output_folder_of_another_campaign(tmp_path, capsys):
                  ["iae"])
     assert main(argv) == 2
     assert "another configuration" in capsys.readouterr().err
+
+
+# --- the co-simulation runner --------------------------------------------------------------------
+
+@pytest.mark.parametrize("scenario", ["scalar", "vessel"])
+def test_cosim_run_reproduces_the_in_process_loop(scenario):
+    """The run's faults (loss and stuck), seed, reference and allocator reach the FMUs: the
+    co-simulation of a drawn case gives the metrics of the library's loop on the same case.
+
+    The tolerance is the co-simulation's agreement with the loop (issue 5 holds it to 1e-9 on
+    the trajectories; here 1e-7 was measured on the vessel); a fault, seed or reference that did
+    not reach its FMU changes these metrics by far more."""
+    data = {"campaign": {"scenario": scenario, "runs": 1, "seed": 5, "allocators": ["qp"],
+                         "stop_time": 30.0 if scenario == "scalar" else 83.55},
+            "faults": {"count": [2, 2], "time": [5.0, 20.0], "kinds": {"loss": 1, "stuck": 1}},
+            "reference": {"amplitude": 1.5} if scenario == "scalar" else {"x": 1.0}}
+    config = parse_config(data)
+    spec = draw_runs(config)[0]
+    cosim = execute(spec, make_runner(config))
+    loop = execute(spec, make_runner(replace(config, runner="loop")))
+    assert cosim["status"] == loop["status"] == "ok", cosim["error"]
+    for name in make_runner(config).metric_names:
+        assert cosim[name] == pytest.approx(loop[name], rel=1e-5, abs=1e-9), name

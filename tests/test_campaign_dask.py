@@ -27,7 +27,7 @@ from pan_fmu.campaign.sampling import RunSpec, draw_runs
 from pan_fmu.campaign.store import SUMMARY
 from pan_fmu.campaign.task import execute
 
-RUNNER = "loop"
+RUNNER = "cosim"
 CONFIG = dict(scenario="scalar", runs=6, seed=11, stop_time=30.0, allocators=("pan", "pinv"),
               runner=RUNNER, timeout=120.0)
 ARGS = ["scalar", "--runs", "6", "--seed", "11", "--stop-time", "30", "--allocators",
