@@ -1,0 +1,209 @@
+"""The command line of pan-fmu: help, wrong values, and every command on short stop times.
+
+The runs go through the FMUs and SSPs that ``make build`` (``python build_fmu.py``) leaves in
+``build/``; without them these tests fail, saying so. Each co-simulated run is checked against
+the in-process loop of the library (:func:`pan_fmu.loop.simulate_loop`), so an option that did
+not reach its FMU parameter would show.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy.util import read_csv
+
+from pan_fmu.cli import COMMANDS, main
+from pan_fmu.experiment import RunSettings
+from pan_fmu.figures import estimate_figure, indexed, position_figure
+from pan_fmu.loop import simulate_loop
+from pan_fmu.report import markdown_table, metrics_table
+
+ROOT = Path(__file__).resolve().parents[1]
+BUILD = Path(os.environ.get("PAN_FMU_BUILD", ROOT / "build"))
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def build_dir() -> Path:
+    missing = [p for p in (BUILD / "scalar.ssp", BUILD / "vessel.ssp") if not p.is_file()]
+    if missing:
+        pytest.fail(f"{missing[0]} is missing: run `make build` (python build_fmu.py) first")
+    return BUILD
+
+
+def cli(capsys, *argv: str) -> tuple[int, str, str]:
+    """Run ``pan-fmu argv`` in process; return the exit status, stdout and stderr."""
+    try:
+        status = main([str(a) for a in argv])
+    except SystemExit as exit_:
+        status = exit_.code
+    out, err = capsys.readouterr()
+    return status, out, err
+
+
+def assert_png(path: Path) -> None:
+    assert path.is_file(), path
+    assert path.read_bytes()[:8] == PNG, path
+
+
+def loop_of(settings: RunSettings) -> np.ndarray:
+    """The library's in-process run of the same settings."""
+    return simulate_loop(settings.model, settings.allocator, algorithm=settings.algorithm)
+
+
+def assert_same_run(result: np.ndarray, reference: np.ndarray, fields: list[str]) -> None:
+    assert result.shape == reference.shape
+    for name in ["time", *fields]:
+        np.testing.assert_allclose(result[name], reference[name], rtol=0, atol=1e-9,
+                                   err_msg=name)
+
+
+@pytest.mark.parametrize("command", list(COMMANDS))
+def test_help_of_every_command(capsys, command):
+    status, out, _ = cli(capsys, command, "--help")
+    assert status == 0
+    assert out.startswith(f"usage: pan-fmu {command}")
+
+
+def test_run_help_lists_every_option(capsys):
+    _, out, _ = cli(capsys, "run", "--help")
+    for option in ("--allocator", "--no-adapt", "--excitation", "--seed", "--stop-time",
+                   "--algorithm", "--out", "{scalar,vessel}", "pan,pinv,rpi,direct,qp"):
+        assert option in out, option
+
+
+@pytest.mark.parametrize("argv", [
+    ["run", "ship"],
+    ["run", "vessel", "--allocator", "lp"],
+    ["run", "vessel", "--seed", "-1"],
+    ["run", "vessel", "--seed", "1.5"],
+    ["run", "scalar", "--stop-time", "0"],
+    ["run", "scalar", "--excitation", "nan"],
+    ["run", "scalar", "--algorithm", "newton"],
+    ["compare", "scalar", "--allocators", "pan,foo"],
+    ["compare", "scalar", "--excitation", "0"],
+    ["demo", "--phases", "build,paint"],
+    ["run"],
+])
+def test_wrong_value_is_one_line_and_status_2(capsys, argv):
+    status, _, err = cli(capsys, *argv)
+    assert status == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "error" in lines[0], err
+
+
+def test_wrong_value_from_the_console_script_has_no_traceback():
+    process = subprocess.run([sys.executable, "-m", "pan_fmu.cli", "run", "vessel",
+                              "--allocator", "lp"], capture_output=True, text=True, timeout=60)
+    assert process.returncode == 2
+    assert process.stderr.count("\n") == 1 and "Traceback" not in process.stderr
+    assert "invalid choice: 'lp'" in process.stderr
+
+
+def test_missing_build_says_how_to_build(capsys, tmp_path):
+    status, _, err = cli(capsys, "run", "scalar", "--build-dir", tmp_path / "none",
+                         "--out", tmp_path)
+    assert status == 1
+    assert "pan-fmu build" in err and "Traceback" not in err
+
+
+def test_run_scalar_writes_csv_report_figures(capsys, tmp_path, build_dir):
+    status, out, _ = cli(capsys, "run", "scalar", "--stop-time", "3", "--out", tmp_path,
+                         "--build-dir", build_dir)
+    assert status == 0
+    result = read_csv(tmp_path / "result.csv")
+    assert result.dtype.names[0] == "time" and "plant.x" in result.dtype.names
+    assert result["time"][-1] == pytest.approx(3.0) and len(result) == 31
+    u = np.column_stack([result[n] for n in indexed(result, "allocator.u")])
+    assert u.shape[1] == 3 and np.all(np.abs(u) <= 5.0)
+    assert_same_run(result, loop_of(RunSettings("scalar", stop_time=3.0)),
+                    ["plant.x", "allocator.u[1]", "allocator.u[3]", "allocator.w_hat[2]"])
+    report = (tmp_path / "report.md").read_text()
+    assert report == out.rstrip("\n") + "\n"
+    assert "| pan |" in report and "iae plant.x" in report and "![states](states.png)" in report
+    for name in ("states", "estimates"):
+        assert_png(tmp_path / f"{name}.png")
+
+
+def test_run_vessel_options_reach_the_fmus(capsys, tmp_path, build_dir):
+    argv = ["run", "vessel", "--allocator", "rpi", "--no-adapt", "--excitation", "0", "--seed",
+            "3", "--algorithm", "jacobi", "--stop-time", "3", "--out", tmp_path,
+            "--build-dir", build_dir]
+    assert cli(capsys, *argv)[0] == 0
+    result = read_csv(tmp_path / "result.csv")
+    assert len(result) == 12  # 3 s rounded to 11 steps of 0.2785 s
+    w_hat = np.column_stack([result[n] for n in indexed(result, "allocator.w_hat")])
+    assert np.all(w_hat == 1.0)  # --no-adapt: the estimate stays at its start value
+    settings = RunSettings("vessel", "rpi", adaptive=False, excitation=0.0, seed=3,
+                           stop_time=3.0, algorithm="jacobi")
+    fields = ["plant.eta[1]", "plant.eta[2]", "plant.nu[3]", "allocator.u[1]", "allocator.u[5]"]
+    assert_same_run(result, loop_of(settings), fields)
+    other_seed = loop_of(RunSettings("vessel", "rpi", adaptive=False, excitation=0.0, seed=4,
+                                     stop_time=3.0, algorithm="jacobi"))
+    assert not np.array_equal(result["plant.nu[2]"], other_seed["plant.nu[2]"])
+
+
+def test_compare_scalar_draws_figures_8_to_11(capsys, tmp_path, build_dir):
+    status, _, _ = cli(capsys, "compare", "scalar", "--allocators", "pan,qp", "--stop-time",
+                       "2", "--out", tmp_path, "--build-dir", build_dir)
+    assert status == 0
+    for name in ("fig08_states", "fig09_estimates", "fig10_estimates", "fig11_states"):
+        assert_png(tmp_path / f"{name}.png")
+    results = {label: read_csv(tmp_path / "results" / f"{label}.csv")
+               for label in ("pan", "pan-pe", "qp", "qp-pe")}
+    # the excitation moves u along the null space of B: u differs, B u (here the sum) does not
+    assert not np.allclose(results["pan"]["allocator.u[1]"], results["pan-pe"]["allocator.u[1]"])
+    total = {k: sum(r[f"allocator.u[{j}]"] for j in (1, 2, 3)) for k, r in results.items()}
+    np.testing.assert_allclose(total["pan"], total["pan-pe"], atol=1e-9)
+    report = (tmp_path / "report.md").read_text()
+    for label in results:
+        assert f"| {label} |" in report
+
+
+def test_compare_vessel_draws_figures_13_to_15(capsys, tmp_path, build_dir):
+    status, _, _ = cli(capsys, "compare", "vessel", "--allocators", "direct,pan", "--seed", "2",
+                       "--stop-time", "2", "--out", tmp_path, "--build-dir", build_dir)
+    assert status == 0
+    for name in ("fig13_positions", "fig14_thrusts", "fig15_virtual_controls", "estimates"):
+        assert_png(tmp_path / f"{name}.png")
+    pan = read_csv(tmp_path / "results" / "pan.csv")
+    assert_same_run(pan, loop_of(RunSettings("vessel", "pan", seed=2, stop_time=2.0)),
+                    ["plant.eta[2]", "allocator.u[3]", "controller.v[1]"])
+    report = (tmp_path / "report.md").read_text()
+    assert "| direct |" in report and "| pan |" in report and "iae plant.eta[3]" in report
+
+
+def test_demo_runs_its_phases_into_out(capsys, tmp_path, build_dir):
+    status, out, err = cli(capsys, "demo", "--out", tmp_path, "--phases", "vessel,scalar",
+                           "--allocators", "pan", "--stop-time", "1", "--build-dir", build_dir)
+    assert status == 0
+    assert "[demo 1/2] pan-fmu compare vessel" in err and "[demo 2/2]" in err
+    for phase in ("vessel", "scalar"):
+        assert (tmp_path / phase / "report.md").is_file()
+        assert (tmp_path / f"{phase}.log").read_text().startswith(f"# {phase} scenario")
+    assert "[report](scalar/report.md)" in (tmp_path / "index.md").read_text()
+
+
+def test_figures_draw_the_results_given():
+    result = simulate_loop("vessel", "pinv", stop_time=5.57)
+    figure = position_figure({"pinv": result, "same": result})
+    assert len(figure.axes) == 6
+    np.testing.assert_array_equal(figure.axes[0].lines[0].get_ydata(), result["plant.eta[1]"])
+    assert [ax.get_title() for ax in figure.axes[:2]] == ["pinv", "same"]
+    estimates = estimate_figure({"pinv": result})
+    assert len(estimates.axes) == 6  # one row per thruster
+    with pytest.raises(ValueError, match="results"):
+        position_figure({})
+
+
+def test_report_tables():
+    table = metrics_table({"pan": {"a": 1.0, "b": [0.5, float("inf")]}, "qp": {"a": 2}})
+    assert table.splitlines() == ["| allocator | a | b |", "|---|---|---|",
+                                  "| pan | 1 | 0.5 / inf |", "| qp | 2 | - |"]
+    with pytest.raises(ValueError, match="rows"):
+        markdown_table(["a", "b"], [[1]])
