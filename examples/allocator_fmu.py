@@ -5,7 +5,7 @@ B of equation (55)) can no longer produce it: the status goes from 0 (exact) to 
 along v, equations (42)-(43)) and u stays within its bounds throughout. The estimator is off
 (``adaptive = False``), so y is not needed.
 
-    python examples/allocator_fmu.py [--stop-time T] [--fmu PATH]
+    python examples/allocator_fmu.py [--stop-time T] [--fmu PATH] [--out DIR]
 """
 
 import argparse
@@ -13,10 +13,12 @@ from pathlib import Path
 
 import numpy as np
 from fmpy import simulate_fmu
+from fmpy.util import write_csv
 
 parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
 parser.add_argument("--stop-time", type=float, default=60.0, help="s (default 60)")
 parser.add_argument("--fmu", type=Path, default=Path("build/fmus/Allocator_n3m6.fmu"))
+parser.add_argument("--out", type=Path, default=Path("out/examples/allocator_fmu"))
 args = parser.parse_args()
 
 step = 0.2785  # the vessel's sampling time, 0.1 bis
@@ -42,3 +44,6 @@ for row in range(0, len(result), max(1, len(result) // 12)):
     print(f"{time:7.2f} {v:8.4f} {status:6d}  {np.array2string(u[row], precision=3)}")
 print(f"max |u| = {np.abs(u).max():.6f} (bound 1); statuses seen: "
       f"{sorted(int(s) for s in set(result['status']))}")
+args.out.mkdir(parents=True, exist_ok=True)
+write_csv(args.out / "allocator.csv", result)
+print("wrote", args.out / "allocator.csv")
