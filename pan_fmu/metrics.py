@@ -43,7 +43,9 @@ def columns(result: np.ndarray, base: str) -> np.ndarray:
     return np.column_stack([np.asarray(result[name], dtype=float) for name in names])
 
 
-def tracking_iae(result: np.ndarray, tracked: dict) -> dict[str, float]:
+def tracking_iae(
+    result: np.ndarray, tracked: dict, window: tuple[float, float] | None = None
+) -> dict[str, float]:
     """Integral of the absolute tracking error per tracked field (trapezoidal rule).
 
     Parameters
@@ -51,6 +53,8 @@ def tracking_iae(result: np.ndarray, tracked: dict) -> dict[str, float]:
     result : structured ndarray
     tracked : dict
         Field name -> reference r(t) (a callable).
+    window : (float, float), optional
+        Integrate over ``start <= t <= end`` only; default the whole run.
 
     Returns
     -------
@@ -58,8 +62,9 @@ def tracking_iae(result: np.ndarray, tracked: dict) -> dict[str, float]:
         Field name -> IAE (units of the field times seconds).
     """
     time = result["time"]
+    keep = np.ones(time.size, bool) if window is None else (time >= window[0]) & (time <= window[1])
     return {
-        name: float(np.trapezoid(np.abs(tracking_error(result, name, ref)), time))
+        name: float(np.trapezoid(np.abs(tracking_error(result, name, ref))[keep], time[keep]))
         for name, ref in tracked.items()
     }
 
