@@ -216,6 +216,7 @@ class Allocator:
         self.cache_size = int(cache_size)
         self._cache: OrderedDict[bytes, Factorisation] = OrderedDict()
         self._ones = np.ones(self.m)
+        self._origin0 = box_origin(self.umin, self.umax)
         self._last_fac = self._factor(self._ones)
         self.reset(u0)
 
@@ -292,6 +293,10 @@ class Allocator:
         lo = np.maximum(self.umin, self.u_prev + rate_min * self.dt)
         hi = np.minimum(self.umax, self.u_prev + rate_max * self.dt)
         return lo, hi
+
+    def origin(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """Return :func:`box_origin` of the box (precomputed for the box without rate limits)."""
+        return self._origin0 if lo is self.umin and hi is self.umax else box_origin(lo, hi)
 
     def allocate(self, v, w=None) -> AllocationResult:
         """Allocate the virtual control ``v`` to the actuators.

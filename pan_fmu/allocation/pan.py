@@ -12,7 +12,7 @@ import numpy as np
 from . import _search
 from .base import Allocator, Factorisation, box_origin
 from .direct import min_linf_lp
-from .qp import solve_qp44
+from .qp import Q_WEIGHT, R_WEIGHT, check_weights, solve_qp44
 
 _STATUS = {_search.EXACT: "exact", _search.SCALED: "scaled", _search.INVALID: "invalid-input"}
 
@@ -67,8 +67,8 @@ class PANAllocator(Allocator):
         *,
         literal: bool = False,
         max_steps: int | None = None,
-        q_weight: float = 1e10,
-        r_weight: float = 1.0,
+        q_weight: float = Q_WEIGHT,
+        r_weight: float = R_WEIGHT,
         **options,
     ):
         super().__init__(B, umin, umax, **options)
@@ -76,10 +76,9 @@ class PANAllocator(Allocator):
         self.max_steps = 4 * self.m + 8 if max_steps is None else int(max_steps)
         if self.max_steps < 1:
             raise ValueError(f"max_steps must be >= 1, got {max_steps}")
-        if not (np.isfinite(q_weight) and q_weight > 0 and np.isfinite(r_weight) and r_weight > 0):
-            raise ValueError("q_weight and r_weight must be finite and > 0")
         self._work = np.empty(_search.workspace_size(self.n, self.m))
-        self._qp = (float(q_weight), float(r_weight), 1.0 / max(np.max(np.abs(self.B)), 1e-300))
+        scale = 1.0 / max(np.max(np.abs(self.B)), 1e-300)
+        self._qp = (*check_weights(q_weight, r_weight), scale)
 
     def _solve_safe(self, v, fac: Factorisation, lo, hi):
         """Run the kernel, which checks ``v``, clips ``u`` and computes ``achieved`` itself."""

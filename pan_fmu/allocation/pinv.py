@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Allocator, Factorisation, box_origin, exact_status
+from .base import Allocator, Factorisation, exact_status
 
 
 class PinvAllocator(Allocator):
@@ -25,7 +25,7 @@ class PinvAllocator(Allocator):
     name = "pinv"
 
     def _solve(self, v, fac: Factorisation, lo, hi):
-        origin = box_origin(lo, hi)
+        origin = self.origin(lo, hi)
         u = origin + fac.pinv @ (v - fac.Bf @ origin)
         u = np.clip(u, lo, hi)
         return u, exact_status(v, fac.Bf @ u), 0

@@ -15,6 +15,17 @@ from .base import Allocator, Factorisation, exact_status
 
 _NO_ROWS = np.zeros((0, 0))
 
+#: default weights of (44): the error (after unit scaling) and ``||u||^2``
+Q_WEIGHT, R_WEIGHT = 1e12, 1.0
+
+
+def check_weights(q_weight: float, r_weight: float) -> tuple[float, float]:
+    """Return the weights of (44) as floats; ValueError unless both are finite and > 0."""
+    for name, value in (("q_weight", q_weight), ("r_weight", r_weight)):
+        if not (np.isfinite(value) and value > 0):
+            raise ValueError(f"{name} must be finite and > 0, got {value}")
+    return float(q_weight), float(r_weight)
+
 
 def solve_qp44(
     Bf: np.ndarray,
@@ -48,7 +59,7 @@ def solve_qp44(
     Examples
     --------
     >>> u, it, ok = solve_qp44(np.array([[1.0, 1.0]]), np.array([1.0]), -np.ones(2),
-    ...                        np.ones(2), 1e10, 1.0, 1.0)
+    ...                        np.ones(2), Q_WEIGHT, R_WEIGHT, 1.0)
     >>> ok, np.round(u, 6)
     (True, array([0.5, 0.5]))
     """
@@ -69,7 +80,7 @@ class QPAllocator(Allocator):
     B, umin, umax, **options
         As :class:`~pan_fmu.allocation.base.Allocator`.
     q_weight : float, optional
-        Weight of the allocation error (after unit scaling), default 1e10.
+        Weight of the allocation error (after unit scaling), default 1e12.
     r_weight : float, optional
         Weight of ``||u||^2``, default 1.
 
@@ -88,13 +99,11 @@ class QPAllocator(Allocator):
 
     name = "qp"
 
-    def __init__(self, B, umin, umax, *, q_weight: float = 1e10, r_weight: float = 1.0, **options):
+    def __init__(
+        self, B, umin, umax, *, q_weight: float = Q_WEIGHT, r_weight: float = R_WEIGHT, **options
+    ):
         super().__init__(B, umin, umax, **options)
-        if not (np.isfinite(q_weight) and q_weight > 0):
-            raise ValueError(f"q_weight must be finite and > 0, got {q_weight}")
-        if not (np.isfinite(r_weight) and r_weight > 0):
-            raise ValueError(f"r_weight must be finite and > 0, got {r_weight}")
-        self.q_weight, self.r_weight = float(q_weight), float(r_weight)
+        self.q_weight, self.r_weight = check_weights(q_weight, r_weight)
         self._scale = 1.0 / max(np.max(np.abs(self.B)), 1e-300)
 
     def _solve(self, v, fac: Factorisation, lo, hi):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Allocator, Factorisation, box_origin, exact_status
+from .base import Allocator, Factorisation, exact_status
 
 
 class RPIAllocator(Allocator):
@@ -39,7 +39,7 @@ class RPIAllocator(Allocator):
             raise ValueError(f"max_iter must be >= 1, got {max_iter}")
 
     def _solve(self, v, fac: Factorisation, lo, hi):
-        origin = box_origin(lo, hi)
+        origin = self.origin(lo, hi)
         u = origin + fac.pinv @ (v - fac.Bf @ origin)
         free = np.ones(self.m, dtype=bool)
         iterations = 0
