@@ -25,7 +25,7 @@ from pan_fmu.scalar import ScalarController
 from pan_fmu.scenarios import ScalarScenario, VesselScenario
 
 #: short runs that still cross the first fault of each scenario (180 s, 61.3 s)
-STOP = {"scalar": 200.0, "vessel": 83.55}
+STOP = {"scalar": 185.0, "vessel": 83.55}
 TOLERANCE = 1e-9
 
 
@@ -41,11 +41,35 @@ def archives(tmp_path_factory) -> dict[str, Path]:
     return out
 
 
-def isolated(function, *args, **kwargs):
-    """``function(*args, **kwargs)`` in a fresh spawned process (see the module docstring)."""
-    context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(1, mp_context=context, max_tasks_per_child=1) as pool:
-        return pool.submit(function, *args, **kwargs).result()
+class Runs:
+    """Co-simulations of the archives, each in a fresh spawned process, computed once.
+
+    ``runs[engine, algorithm, scenario]`` with ``engine`` "ours" (our master) or "libcosim"
+    (on the same archive, Jacobi only); ``stop`` gives :data:`STOP` or the full length.
+    """
+
+    def __init__(self, archives: dict[str, Path]):
+        context = multiprocessing.get_context("spawn")
+        self.pool = ProcessPoolExecutor(2, mp_context=context, max_tasks_per_child=1)
+        self.archives, self.futures = archives, {}
+
+    def __getitem__(self, key: tuple[str, str, str, bool]):
+        if key not in self.futures:
+            engine, algorithm, scenario, full = key
+            ssp = self.archives[f"{algorithm}/{scenario}"]
+            stop = None if full else STOP[scenario]
+            if engine == "ours":
+                self.futures[key] = self.pool.submit(simulate, ssp, stop, algorithm=algorithm)
+            else:
+                self.futures[key] = self.pool.submit(simulate_libcosim, ssp, stop)
+        return self.futures[key].result()
+
+
+@pytest.fixture(scope="session")
+def runs(archives):
+    runs = Runs(archives)
+    yield runs
+    runs.pool.shutdown(cancel_futures=True)
 
 
 def assert_same(ours: np.ndarray, reference: np.ndarray, tolerance: float = TOLERANCE) -> None:
@@ -141,28 +165,24 @@ def test_vessel_archive_carries_the_scenario_defaults(archives):
 
 @pytest.mark.parametrize("scenario", ["scalar", "vessel"])
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
-def test_cosimulation_reproduces_the_in_process_loop(archives, scenario, algorithm):
-    ours = isolated(simulate, archives[f"{algorithm}/{scenario}"], STOP[scenario],
-                    algorithm=algorithm)
-    assert_same(ours, simulate_loop(scenario, "pan", algorithm=algorithm,
-                                    stop_time=STOP[scenario]))
+def test_cosimulation_reproduces_the_in_process_loop(runs, scenario, algorithm):
+    assert_same(runs["ours", algorithm, scenario, False],
+                simulate_loop(scenario, "pan", algorithm=algorithm, stop_time=STOP[scenario]))
 
 
 @pytest.mark.parametrize("scenario", ["scalar", "vessel"])
-def test_libcosim_reproduces_our_jacobi_run_of_the_same_archive(archives, scenario):
-    ssp = archives[f"jacobi/{scenario}"]
-    ours = isolated(simulate, ssp, STOP[scenario], algorithm="jacobi")
-    theirs = isolated(simulate_libcosim, ssp, STOP[scenario])
+def test_libcosim_reproduces_our_jacobi_run_of_the_same_archive(runs, scenario):
+    ours = runs["ours", "jacobi", scenario, False]
+    theirs = runs["libcosim", "jacobi", scenario, False]
     assert ours.dtype.names == theirs.dtype.names
     assert_same(ours, theirs)
 
 
-def test_jacobi_and_gauss_seidel_differ_by_one_step_per_link(archives):
+def test_jacobi_and_gauss_seidel_differ_by_one_step_per_link(runs):
     """The controller (plant -> controller, one link) sees x of this point or of the last one."""
     h = ScalarScenario().step
     for algorithm, lag in (("gauss-seidel", 0), ("jacobi", 1)):
-        result = isolated(simulate, archives[f"{algorithm}/scalar"], 20.0, algorithm=algorithm,
-                          record=["plant.x", "controller.v[1]"])
+        result = runs["ours", algorithm, "scalar", False]
         controller = ScalarController(reference=ScalarScenario().reference)
         x, v = result["plant.x"], result["controller.v[1]"]
         expected = [controller.step(k * h, h, x[k + 1 - lag]).v[0] for k in range(len(x) - 1)]
@@ -172,7 +192,7 @@ def test_jacobi_and_gauss_seidel_differ_by_one_step_per_link(archives):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("scenario", ["scalar", "vessel"])
-def test_full_length_scenarios_reproduce_the_loop_and_libcosim(archives, scenario):
-    ours = isolated(simulate, archives[f"jacobi/{scenario}"], algorithm="jacobi")
+def test_full_length_scenarios_reproduce_the_loop_and_libcosim(runs, scenario):
+    ours = runs["ours", "jacobi", scenario, True]
     assert_same(ours, simulate_loop(scenario, "pan", algorithm="jacobi"))
-    assert_same(ours, isolated(simulate_libcosim, archives[f"jacobi/{scenario}"]))
+    assert_same(ours, runs["libcosim", "jacobi", scenario, True])
