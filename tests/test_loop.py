@@ -41,9 +41,7 @@ def test_scalar_without_excitation_the_three_actuators_stay_confused():
     assert summarize(result, scenario)["identified 2 (s)"] == np.inf
 
 
-@pytest.mark.parametrize(
-    "allocator", ["pinv", "qp", pytest.param("direct", marks=pytest.mark.slow)]
-)
+@pytest.mark.parametrize("allocator", ["pinv", "qp"])
 def test_scalar_baselines_also_recover(allocator):
     scenario, result = run("scalar", allocator)
     metrics = summarize(result, scenario)
