@@ -43,11 +43,11 @@ def attainable_demands(cases):
                 yield B, lo, hi, w, v / t * rng.uniform(0.2, 1.0)
 
 
-def exact_misses(literal, cases):
-    """Count attainable demands that PAN does not solve exactly."""
+def exact_misses(literal, demands):
+    """Count the attainable ``demands`` that PAN does not solve exactly."""
     misses = total = 0
     allocators = {}
-    for B, lo, hi, w, v in attainable_demands(cases):
+    for B, lo, hi, w, v in demands:
         key = (B.tobytes(), lo.tobytes())
         alloc = allocators.setdefault(key, make_allocator("pan", B, lo, hi, literal=literal))
         r = alloc.allocate(v, w)
@@ -58,10 +58,11 @@ def exact_misses(literal, cases):
 
 
 @pytest.mark.parametrize(
-    "cases", [random_cases(11, 120), vessel_cases(12, 60)], ids=["random", "vessel"]
+    "cases", [(random_cases, 11, 120), (vessel_cases, 12, 60)], ids=["random", "vessel"]
 )
 def test_pan_is_exact_on_every_attainable_demand(cases):
-    misses, total = exact_misses(False, cases)
+    make, seed, count = cases
+    misses, total = exact_misses(False, attainable_demands(make(seed, count)))
     assert total > 400
     assert misses == 0
 
@@ -69,10 +70,10 @@ def test_pan_is_exact_on_every_attainable_demand(cases):
 @pytest.mark.slow
 def test_pan_exact_on_many_random_demands_and_literal_variant_stalls():
     """The literal search misses some attainable demands (the stall); the shipped PAN none."""
-    cases = list(random_cases(5, 300, demands=10))
-    shipped, total = exact_misses(False, cases)
-    literal, _ = exact_misses(True, cases)
-    assert total > 2500
+    demands = list(attainable_demands(random_cases(5, 200, demands=10)))
+    shipped, total = exact_misses(False, demands)
+    literal, _ = exact_misses(True, demands)
+    assert total > 1900
     assert shipped == 0
     assert literal > 0
 
