@@ -10,6 +10,7 @@ import pytest
 
 from pan_fmu.allocation import _search, make_allocator
 from pan_fmu.allocation.direct import min_linf_lp
+from pan_fmu.allocation.qp import solve_qp44
 
 SCALAR_B = np.array([[1.0, 1.0, 1.0]])
 VESSEL_B = 1e-3 * np.array(
@@ -116,7 +117,8 @@ def test_stalled_search_finishes_with_the_exact_lp():
 KERNEL_SCRIPT = """
 import json, sys
 import numpy as np
-from pan_fmu.allocation import make_allocator
+from pan_fmu.allocation import _search, make_allocator
+assert not _search.COMPILED
 cases = json.loads(sys.stdin.read())
 out = []
 for B, lo, hi, w, v, literal in cases:
@@ -139,9 +141,9 @@ def _kernel_cases():
 
 
 def test_uncompiled_kernel_gives_the_compiled_numbers():
-    """The same source without numba's compiler (NUMBA_DISABLE_JIT=1) gives the same answers."""
+    """The same source uncompiled (PAN_FMU_JIT=0, as without numba) gives the same answers."""
     cases = _kernel_cases()
-    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+    env = dict(os.environ, PAN_FMU_JIT="0")
     proc = subprocess.run([sys.executable, "-c", KERNEL_SCRIPT], input=json.dumps(cases),
                           capture_output=True, text=True, env=env, check=True)
     uncompiled = json.loads(proc.stdout)
@@ -152,5 +154,18 @@ def test_uncompiled_kernel_gives_the_compiled_numbers():
         assert (r.status, r.iterations) == (status, iterations)
         statuses.add(status)
     assert {"exact", "scaled"} <= statuses
-    if _search.HAVE_NUMBA:
+    if _search.COMPILED:
         assert _search.pan_kernel.signatures  # the in-process path really is compiled
+
+
+def test_qp44_back_ends_agree():
+    """DAQP and SciPy's BVLS (used where DAQP is absent) give the same minimiser of (44)."""
+    rng = np.random.default_rng(13)
+    for _ in range(20):
+        n, m = int(rng.integers(1, 5)), int(rng.integers(5, 12))
+        B, v = rng.normal(size=(n, m)), rng.normal(size=n) * 3.0
+        lo, hi = -rng.uniform(0.5, 1.5, m), rng.uniform(0.5, 1.5, m)
+        a, _, ok_a = solve_qp44(B, v, lo, hi, 1e12, 1.0, 1.0, backend="daqp")
+        b, _, ok_b = solve_qp44(B, v, lo, hi, 1e12, 1.0, 1.0, backend="bvls")
+        assert ok_a and ok_b
+        np.testing.assert_allclose(a, b, atol=1e-8)

@@ -1,8 +1,10 @@
 """PAN's normalised search, equations (11)-(43), as one kernel.
 
 The kernel is plain Python over NumPy arrays. When numba is installed it is compiled (``njit``,
-cached on disk); where numba is absent, or with ``NUMBA_DISABLE_JIT=1``, the same source runs
-uncompiled and gives the same numbers, only slower.
+cached on disk next to this file; the first call in a fresh location compiles, some seconds);
+where numba is absent, with ``PAN_FMU_JIT=0`` in the environment before the import, or with
+numba's own ``NUMBA_DISABLE_JIT=1``, the same source runs uncompiled and gives the same numbers,
+only slower (about 0.1 ms per call on the vessel instead of a few microseconds).
 
 Geometry (the paper's notation around (23)-(31) is loose; this is its intent). Every ``u`` with
 ``B_f u = v`` is ``u_p + N_f z`` (equations (12)-(15)). The normalised signal of actuator ``q`` is
@@ -30,21 +32,25 @@ demand (tested against an LP oracle); the literal variant stays selectable.
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 
 try:
+    if os.environ.get("PAN_FMU_JIT", "1") == "0":
+        raise ImportError("PAN_FMU_JIT=0: the kernel runs uncompiled")
     from numba import njit as _njit
 
     def _jit(func):
         return _njit(cache=True, nogil=True)(func)
 
-    HAVE_NUMBA = True
-except ImportError:  # pragma: no cover - exercised with NUMBA_DISABLE_JIT in the tests
+    COMPILED = True
+except ImportError:
 
     def _jit(func):
         return func
 
-    HAVE_NUMBA = False
+    COMPILED = False
 
 #: kernel outcome codes
 EXACT, SCALED, SINGULAR, STALLED, NOT_IN_RANGE, INVALID = 0, 1, 2, 3, 4, 5

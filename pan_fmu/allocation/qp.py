@@ -4,16 +4,26 @@
 and PAN's singularity fallback). With ``Q = q I``, ``R = r I`` it is the box-constrained QP
 ``min 1/2 u' H u + f' u``, ``H = q B_f' B_f + r I``, ``f = -q B_f' v``. The weights are applied
 after scaling ``B_f`` and ``v`` by ``1 / max|B|`` so that the defaults do not depend on units.
+
+Where DAQP is not installed (an FMU's host needs only NumPy and SciPy), the same problem is
+solved as the bounded least-squares problem ``min ||[sqrt(q) B_f; sqrt(r) I] u - [sqrt(q) v; 0]||``
+by SciPy's BVLS (``scipy.optimize.lsq_linear``), slower but the same minimiser.
 """
 
 from __future__ import annotations
 
-import daqp
 import numpy as np
+from scipy.optimize import lsq_linear
+
+try:
+    import daqp
+except ImportError:  # pragma: no cover - the tests run the BVLS back-end explicitly
+    daqp = None
 
 from .base import Allocator, Factorisation, exact_status
 
-_NO_ROWS = np.zeros((0, 0))
+#: the back-end :func:`solve_qp44` uses by default
+QP_BACKEND = "bvls" if daqp is None else "daqp"
 
 #: default weights of (44): the error (after unit scaling) and ``||u||^2``
 Q_WEIGHT, R_WEIGHT = 1e12, 1.0
@@ -35,8 +45,9 @@ def solve_qp44(
     q_weight: float,
     r_weight: float,
     scale: float,
+    backend: str = QP_BACKEND,
 ) -> tuple[np.ndarray, int, bool]:
-    """Solve (44) with DAQP.
+    """Solve (44) with DAQP (or SciPy's BVLS).
 
     Parameters
     ----------
@@ -48,13 +59,15 @@ def solve_qp44(
         Weights ``Q = q_weight I`` of the error, ``R = r_weight I`` of ``u``.
     scale : float
         ``1 / max|B|``, applied to ``Bf`` and ``v``.
+    backend : {"daqp", "bvls"}, optional
+        Default DAQP where installed.
 
     Returns
     -------
     u : ndarray, shape (m,)
     iterations : int
     ok : bool
-        DAQP's exit flag says optimal.
+        The solver says optimal.
 
     Examples
     --------
@@ -64,10 +77,16 @@ def solve_qp44(
     (True, array([0.5, 0.5]))
     """
     Bs = Bf * scale
+    if backend == "bvls":
+        m = Bf.shape[1]
+        A = np.vstack([np.sqrt(q_weight) * Bs, np.sqrt(r_weight) * np.eye(m)])
+        b = np.concatenate([np.sqrt(q_weight) * scale * v, np.zeros(m)])
+        res = lsq_linear(A, b, bounds=(lo, hi), method="bvls")
+        return res.x, int(res.nit), res.status > 0
     H = q_weight * (Bs.T @ Bs)
     H[np.diag_indices_from(H)] += r_weight
     f = -q_weight * (Bs.T @ (v * scale))
-    A = _NO_ROWS if Bf.shape[1] == 0 else np.zeros((0, Bf.shape[1]))
+    A = np.zeros((0, Bf.shape[1]))
     u, _, flag, info = daqp.solve(H, f, A, np.ascontiguousarray(hi), np.ascontiguousarray(lo))
     return np.asarray(u), int(info["iterations"]), flag == 1
 
