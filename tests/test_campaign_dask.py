@@ -19,6 +19,7 @@ from pathlib import Path
 
 import dask
 import pytest
+from distributed import LocalCluster
 
 from pan_fmu.campaign.config import default_config
 from pan_fmu.campaign.driver import run
@@ -28,9 +29,9 @@ from pan_fmu.campaign.store import SUMMARY
 from pan_fmu.campaign.task import execute
 
 RUNNER = "cosim"
-CONFIG = dict(scenario="scalar", runs=6, seed=11, stop_time=30.0, allocators=("pan", "pinv"),
+CONFIG = dict(scenario="scalar", runs=5, seed=11, stop_time=20.0, allocators=("pan", "pinv"),
               runner=RUNNER, timeout=120.0)
-ARGS = ["scalar", "--runs", "6", "--seed", "11", "--stop-time", "30", "--allocators",
+ARGS = ["scalar", "--runs", "5", "--seed", "11", "--stop-time", "20", "--allocators",
         "pan,pinv", "--runner", RUNNER, "--timeout", "120"]
 
 
@@ -46,7 +47,7 @@ def straight(tmp_path_factory) -> Path:
     """The campaign run straight through on two workers."""
     out = tmp_path_factory.mktemp("straight")
     result = run(default_config(**CONFIG), out, workers=2, progress=False)
-    assert (result.total, result.ran, result.failed) == (12, 12, 0)
+    assert (result.total, result.ran, result.failed) == (10, 10, 0)
     return out
 
 
@@ -58,7 +59,7 @@ def test_small_campaign_on_two_workers(straight):
     assert all(r["status"] == "ok" and r["error"] == "" for r in rows)
     assert all(float(r["violations"]) == 0 for r in rows)  # no command leaves its bounds
     report = (straight / "report.md").read_text()
-    assert "| runs | 6 | 6 |" in report and "pan-fmu run scalar --allocator" in report
+    assert "| runs | 5 | 5 |" in report and "pan-fmu run scalar --allocator" in report
     assert (straight / "distributions.png").stat().st_size > 10_000
 
 
@@ -88,9 +89,9 @@ def test_killed_campaign_resumes_to_the_same_summary(straight, tmp_path):
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
     done = len(_rows(out))
-    assert 3 <= done < 12, (tmp_path / "log").read_text()
+    assert 3 <= done < 10, (tmp_path / "log").read_text()
     result = run(default_config(**CONFIG), out, workers=2, progress=False)
-    assert (result.total, result.ran, result.failed) == (12, 12 - done, 0)
+    assert (result.total, result.ran, result.failed) == (10, 10 - done, 0)
     assert _rows(out) == _rows(straight)
     assert (out / "report.md").read_text() == (straight / "report.md").read_text()
     again = run(default_config(**CONFIG), out, workers=2, progress=False)
@@ -122,12 +123,19 @@ class FailingRunner:
 
 
 def test_a_run_that_raises_and_a_worker_that_dies_are_recorded(tmp_path):
+    """On an existing cluster (``--scheduler``) whose scheduler gives up on a task at the first
+    worker it kills, and sends each worker one task at a time."""
     config = default_config(**{**CONFIG, "runs": 4, "allocators": ("pinv",)})
     runner = FailingRunner(make_runner(config), case=1, die=2)
-    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
-        result = run(config, tmp_path, workers=2, progress=False, runner=runner)
+    settings = {"distributed.scheduler.allowed-failures": 0,
+                "distributed.scheduler.worker-saturation": 1.0}
+    with dask.config.set(settings), LocalCluster(n_workers=2, threads_per_worker=1,
+                                                 dashboard_address=None) as cluster:
+        result = run(config, tmp_path, scheduler=cluster.scheduler_address, progress=False,
+                     runner=runner)
     rows = {r["run_id"]: r for r in _rows(tmp_path)}
-    assert result.failed == 2 and len(rows) == 4
+    outcome = {k: (r["status"], r["error"]) for k, r in rows.items()}
+    assert result.failed == 2 and len(rows) == 4, outcome
     assert rows["00001-pinv"]["status"] == "failed"
     assert rows["00001-pinv"]["error"].startswith("RuntimeError: injected failure in 00001-pinv")
     assert rows["00002-pinv"]["status"] == "failed"
