@@ -39,8 +39,6 @@ from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real, String
 
-from pan_fmu.blocks import variables
-
 __all__ = [
     "BlockSlave", "UNITS", "Unit", "ETA_UNITS", "NU_UNITS", "FORCE_UNITS", "element_names",
     "balance_module_references",
@@ -136,7 +134,7 @@ class BlockSlave(Fmi2Slave):
         self.input_names: list[str] = []
         self.output_names: list[str] = []
         self.block: Any = None
-        self.last_finite: dict[str, np.ndarray] = {}
+        self.last_finite: dict[str, Any] = {}
 
     # --- declaring variables -------------------------------------------------------------------
 
@@ -268,33 +266,32 @@ class BlockSlave(Fmi2Slave):
     def _input_value(self, name: str, t: float) -> Any:
         """The input as the block expects it, non-finite elements handled (see class doc)."""
         value = self.values[name]
+        if np.isfinite(value).all():  # the hot path
+            value = value.item() if value.ndim == 0 else value.copy()
+            self.last_finite[name] = value
+            return value
         finite = np.isfinite(value)
-        if not np.all(finite):
-            bad = [e for e, i in element_names(name, value.shape) if not finite[i]]
-            if self.checks_inputs:
-                self.log(f"t = {t:g} s: non-finite input {', '.join(bad)}", Fmi2Status.warning)
-            else:
-                held = self.last_finite.get(name, np.zeros_like(value))
-                value = np.where(finite, value, held)
-                self.log(f"t = {t:g} s: non-finite input {', '.join(bad)} replaced by its last "
-                         "finite value", Fmi2Status.warning)
-        if np.all(np.isfinite(value)):
-            self.last_finite[name] = value.copy()
+        bad = [e for e, i in element_names(name, value.shape) if not finite[i]]
+        if self.checks_inputs:
+            self.log(f"t = {t:g} s: non-finite input {', '.join(bad)}", Fmi2Status.warning)
+        else:
+            held = np.broadcast_to(self.last_finite.get(name, 0.0), value.shape)
+            value = np.where(finite, value, held)
+            self.log(f"t = {t:g} s: non-finite input {', '.join(bad)} replaced by its last "
+                     "finite value", Fmi2Status.warning)
         return value.item() if value.ndim == 0 else value.copy()
 
     def _write_outputs(self, outputs) -> None:
-        flat = variables(outputs)
+        """Copy the block's output tuple (fields named as the outputs) into the variables."""
         for name in self.output_names:
-            array = self.values[name]
-            for element, index in element_names(name, array.shape):
-                array[index] = flat[element]
+            self.values[name][...] = getattr(outputs, name)
 
     # --- FMU state ------------------------------------------------------------------------------
 
     def _get_fmu_state(self) -> dict[str, Any]:
         return {
             "values": {name: array.tolist() for name, array in self.values.items()},
-            "last_finite": {name: array.tolist() for name, array in self.last_finite.items()},
+            "last_finite": {name: np.asarray(v).tolist() for name, v in self.last_finite.items()},
             "block": base64.b64encode(pickle.dumps(self.block)).decode("ascii"),
         }
 
