@@ -1,0 +1,159 @@
+"""Wall time and real-time factor of each scenario through each co-simulation engine.
+
+Engines, on the same ``.ssp`` archive of ``pan-fmu build`` (or one built on the fly):
+
+* ``ours``: :func:`pan_fmu.cosim.simulate`, Jacobi and Gauss-Seidel;
+* ``libcosim``: :func:`pan_fmu.cosim.libcosim.simulate_libcosim` (Jacobi, its fixed-step
+  algorithm, a time-series observer on every output);
+* ``fmpy``: ``fmpy.ssp.simulation.simulate_ssp`` (Jacobi-like, connectors started at 0, the
+  SSD's parameter values ignored: it runs, it does not compute the same numbers);
+* ``loop``: :func:`pan_fmu.loop.simulate_loop`, the same library blocks with no FMI.
+
+Every run is timed end to end (archive to result, FMU unpacking and loading included) in a
+fresh process whose Python modules are imported before the clock starts, so no engine inherits
+another's caches or pays for imports; the table gives the medians of ``--repeats`` runs of the
+wall time, the real-time factor (simulated time / wall time), the CPU time of the process (all
+threads; on a shared machine a fairer comparison than wall time) and its ratios to libcosim and
+to the in-process loop. Usage::
+
+    .venv/bin/python benchmarks/cosim.py [--repeats 3] [--stop-time S] [--scenarios scalar vessel]
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing
+import statistics
+import sys
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _warm() -> None:
+    """Import what every engine uses, so that no run is timed importing it."""
+    import fmpy.ssp.simulation  # noqa: F401
+    import libcosimpy.CosimExecution  # noqa: F401
+
+    import pan_fmu.allocator_slave  # noqa: F401
+    import pan_fmu.cosim.libcosim  # noqa: F401
+    import pan_fmu.loop  # noqa: F401
+
+
+def _timed(engine: str, ssp: str, scenario: str, stop: float,
+           algorithm: str) -> tuple[float, float]:
+    """Wall and CPU time (s, all threads) of one run, measured in the worker process."""
+    _warm()
+    start, cpu = time.perf_counter(), time.process_time()
+    if engine == "ours":
+        from pan_fmu.cosim import simulate
+
+        simulate(ssp, stop_time=stop, algorithm=algorithm)
+    elif engine == "libcosim":
+        from pan_fmu.cosim.libcosim import simulate_libcosim
+
+        simulate_libcosim(ssp, stop_time=stop)
+    elif engine == "fmpy":
+        from fmpy.ssp.simulation import simulate_ssp
+
+        simulate_ssp(ssp, stop_time=stop, step_size=_default_step(ssp))
+    else:
+        from pan_fmu.loop import simulate_loop
+
+        simulate_loop(scenario, "pan", algorithm=algorithm, stop_time=stop)
+    return time.perf_counter() - start, time.process_time() - cpu
+
+
+def _isolated(function, *args):
+    """``function(*args)`` in a fresh spawned process."""
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(1, mp_context=context) as pool:
+        return pool.submit(function, *args).result()
+
+
+def _default_step(ssp: str) -> float:
+    """The archive's communication step (s)."""
+    from pan_fmu.cosim.archive import unpacked
+    from pan_fmu.cosim.system import read_ssp
+
+    with unpacked(ssp) as folder:
+        return read_ssp(ssp, folder).step_size
+
+
+def _archives(build: Path) -> dict[str, Path]:
+    """``build/<scenario>.ssp``, built into a temporary folder when missing."""
+    found = {name: build / f"{name}.ssp" for name in ("scalar", "vessel")}
+    if all(p.is_file() for p in found.values()):
+        return found
+    from pan_fmu.build import build_all
+    from pan_fmu.cosim.scenario_systems import pack_scenarios
+
+    folder = Path(tempfile.mkdtemp(prefix="pan_fmu_bench_"))
+    build_all(folder / "fmus")
+    return {p.stem: p for p in pack_scenarios(folder / "fmus", folder)}
+
+
+ENGINES = [("ours", "jacobi"), ("ours", "gauss-seidel"), ("libcosim", "jacobi"),
+           ("fmpy", "jacobi"), ("loop", "jacobi"), ("loop", "gauss-seidel")]
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=3, help="runs per engine (median)")
+    parser.add_argument("--stop-time", type=float, default=None,
+                        help="simulated time (s) of every run; default: each scenario's")
+    parser.add_argument("--scenarios", nargs="+", default=["scalar", "vessel"])
+    parser.add_argument("--build", type=Path, default=ROOT / "build")
+    args = parser.parse_args(argv)
+    if args.repeats < 1:
+        parser.error("--repeats must be >= 1")
+
+    from pan_fmu.scenarios import SCENARIOS
+
+    archives = _archives(args.build)
+    rows = []
+    for scenario in args.scenarios:
+        model = SCENARIOS[scenario]()
+        stop = model.step * round((args.stop_time or model.stop_time) / model.step)
+        times = {}
+        for engine, algorithm in ENGINES:
+            runs = []
+            for _ in range(args.repeats):
+                try:
+                    runs.append(_isolated(_timed, engine, str(archives[scenario]), scenario,
+                                          stop, algorithm))
+                except Exception as error:  # an engine that cannot run this archive
+                    print(f"{scenario} {engine}: cannot run ({error})", file=sys.stderr)
+                    break
+            times[engine, algorithm] = (
+                (statistics.median(w for w, _ in runs), statistics.median(c for _, c in runs))
+                if runs else None)
+        rows += [(scenario, stop, engine, algorithm, t, times)
+                 for (engine, algorithm), t in times.items()]
+    _print(rows)
+    return 0
+
+
+def _print(rows) -> None:
+    header = (f"{'scenario':8} {'engine':9} {'algorithm':12} {'sim [s]':>8} {'wall [s]':>9} "
+              f"{'RTF':>7} {'CPU [s]':>8} {'CPU/libcosim':>13} {'CPU/loop':>9}")
+    print(header)
+    print("-" * len(header))
+    for scenario, stop, engine, algorithm, t, times in rows:
+        if t is None:
+            print(f"{scenario:8} {engine:9} {algorithm:12} {stop:8.1f} {'-':>9}")
+            continue
+        wall, cpu = t
+        libcosim = times.get(("libcosim", "jacobi"))
+        loop = times.get(("loop", algorithm)) or times.get(("loop", "jacobi"))
+        ratio_l = f"{cpu / libcosim[1]:13.2f}" if libcosim else f"{'-':>13}"
+        ratio_p = f"{cpu / loop[1]:9.2f}" if loop else f"{'-':>9}"
+        print(f"{scenario:8} {engine:9} {algorithm:12} {stop:8.1f} {wall:9.3f} {stop / wall:7.1f} "
+              f"{cpu:8.3f} {ratio_l} {ratio_p}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
