@@ -21,6 +21,7 @@ __all__ = [
     "estimation_error",
     "settle_time",
     "recovery_times",
+    "fault_peaks",
     "identification_times",
     "summarize",
 ]
@@ -134,6 +135,10 @@ def _windows(fault_times, events, stop: float) -> list[tuple[float, float]]:
     return spans
 
 
+def _worst_tracking_error(result, tracked: dict) -> np.ndarray:
+    return np.max([np.abs(tracking_error(result, n, r)) for n, r in tracked.items()], axis=0)
+
+
 def recovery_times(result, tracked: dict, fault_times, events, tol: float) -> list[float]:
     """Per fault: time until every tracked field is within ``tol`` of its reference for good.
 
@@ -141,9 +146,24 @@ def recovery_times(result, tracked: dict, fault_times, events, tol: float) -> li
     set-point change is not mistaken for a slow recovery.
     """
     time = result["time"]
-    worst = np.max([np.abs(tracking_error(result, n, r)) for n, r in tracked.items()], axis=0)
+    worst = _worst_tracking_error(result, tracked)
     stop = float(time[-1]) + 1.0
     return [settle_time(time, worst, a, b, tol) for a, b in _windows(fault_times, events, stop)]
+
+
+def fault_peaks(result, tracked: dict, fault_times, events) -> list[float]:
+    """Per fault: the largest tracking error (any tracked field) in the fault's window.
+
+    The "small jumps at the time that fault occurs" of the paper's Figure 8.
+    """
+    time = result["time"]
+    worst = _worst_tracking_error(result, tracked)
+    stop = float(time[-1]) + 1.0
+    peaks = []
+    for a, b in _windows(fault_times, events, stop):
+        window = (time >= a) & (time < b)
+        peaks.append(float(worst[window].max()) if window.any() else 0.0)
+    return peaks
 
 
 def identification_times(result, fault_times, tol: float) -> list[float]:
@@ -158,15 +178,19 @@ def identification_times(result, fault_times, tol: float) -> list[float]:
 def summarize(result: np.ndarray, scenario) -> dict[str, float]:
     """Every metric of one run of ``scenario`` (a ScalarScenario or VesselScenario), flat.
 
-    Keys: ``iae <field>``, ``recovery <k> (s)`` and ``identified <k> (s)`` per fault k (1-based),
+    Keys: ``iae <field>``; per fault k (1-based) ``peak <k>`` (largest tracking error in its
+    window), ``recovery <k> (s)`` and ``identified <k> (s)``;
     ``violations``, ``max excess``, ``alloc err rms``, ``alloc err max``, ``w err final``.
     """
     faults = scenario.faults.times
     tracked = scenario.tracked()
     out = {f"iae {name}": value for name, value in tracking_iae(result, tracked).items()}
-    recovery = recovery_times(result, tracked, faults, scenario.events(), scenario.recovery_tol)
+    events = scenario.events()
+    recovery = recovery_times(result, tracked, faults, events, scenario.recovery_tol)
     identified = identification_times(result, faults, scenario.identification_tol)
-    for k, (rec, ident) in enumerate(zip(recovery, identified, strict=True), start=1):
+    peaks = fault_peaks(result, tracked, faults, events)
+    for k, (rec, ident, peak) in enumerate(zip(recovery, identified, peaks, strict=True), 1):
+        out[f"peak {k}"] = peak
         out[f"recovery {k} (s)"] = rec
         out[f"identified {k} (s)"] = ident
     count, excess = bound_violations(result, scenario.umin, scenario.umax)
