@@ -90,7 +90,7 @@ def run_campaign(args: argparse.Namespace) -> int:
     int
         0 when every run is ok, 1 if some failed (they are in the summary with their error),
         2 for a wrong argument or configuration, an output folder holding another campaign, or
-        unbuilt FMUs (one line on stderr).
+        unbuilt FMUs (one line on stderr); 130 when interrupted (Ctrl-C).
     """
     from pan_fmu.campaign.driver import run
 
@@ -103,5 +103,9 @@ def run_campaign(args: argparse.Namespace) -> int:
     except (ValueError, FileNotFoundError) as exc:
         print(f"pan-fmu campaign: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"pan-fmu campaign: interrupted; the finished runs are in {args.out}; the same "
+              "command resumes the campaign", file=sys.stderr)
+        return 130
     print(result.describe())
     return 0 if result.failed == 0 else 1

@@ -7,8 +7,8 @@ reference, allocator and estimator switches (:func:`scenario_of`), simulated, th
 * :class:`CosimRunner` (the default): one co-simulation of the scenario's SSP system (the FMUs
   of ``build/``) under our master :func:`pan_fmu.cosim.simulate`, the run's settings given as FMU
   parameters. The runner carries the ``.ssp`` archive as bytes; each worker process unpacks it
-  once into a private temporary folder (removed when the process exits), so workers share no
-  path and may be on other machines.
+  once into a private temporary folder inside its own Dask local directory (removed with the
+  worker, or at exit), so workers share no path and may be on other machines.
 * :class:`LoopRunner`: the in-process loop of the library (:func:`pan_fmu.loop.simulate_loop`),
   no FMI: the reference the co-simulation reproduces, and a fallback.
 """
@@ -128,6 +128,16 @@ class LoopRunner(Runner):
         return simulate_loop(scenario, spec.allocator, algorithm=spec.algorithm)
 
 
+def _scratch() -> str | None:
+    """The Dask worker's own local directory (removed with the worker), else the system's."""
+    from distributed import get_worker
+
+    try:
+        return get_worker().local_directory
+    except ValueError:  # not on a worker
+        return None
+
+
 def _unpack(ssp: bytes) -> Any:
     """The System of the archive ``ssp``, unpacked once per process into its own folder."""
     from pan_fmu.cosim import read_ssp
@@ -135,7 +145,7 @@ def _unpack(ssp: bytes) -> Any:
 
     key = hashlib.sha256(ssp).hexdigest()
     if key not in _SYSTEMS:
-        folder = Path(tempfile.mkdtemp(prefix=f"pan_fmu_campaign_{key[:8]}_"))
+        folder = Path(tempfile.mkdtemp(prefix=f"pan_fmu_campaign_{key[:8]}_", dir=_scratch()))
         atexit.register(shutil.rmtree, folder, ignore_errors=True)
         archive = folder / "system.ssp"
         archive.write_bytes(ssp)
