@@ -77,3 +77,15 @@ def test_null_space_from_cache():
     np.testing.assert_allclose((SCALAR_B * w) @ N, 0.0, atol=1e-14)
     np.testing.assert_allclose(N.T @ N, np.eye(2), atol=1e-14)
     assert alloc.factorisation(w) is alloc.factorisation(w.copy())
+
+
+@pytest.mark.parametrize("name", sorted(ALLOCATORS))
+def test_allocators_pickle_with_their_state(name):
+    import pickle
+
+    alloc = make_allocator(name, SCALAR_B, -5.0, 5.0, rate_max=4.0, dt=0.5)
+    alloc.allocate([6.0], w=[1.0, 0.5, 0.0])
+    clone = pickle.loads(pickle.dumps(alloc))
+    a, b = alloc.allocate([6.0], w=[1.0, 0.5, 0.0]), clone.allocate([6.0], w=[1.0, 0.5, 0.0])
+    np.testing.assert_array_equal(a.u, b.u)
+    assert a.status == b.status

@@ -190,6 +190,12 @@ class Allocator:
         ``u_prev`` before the first call; default the point of the box nearest to zero.
     cache_size : int, optional
         How many factorisations (one per distinct ``w``) are kept; default 8.
+
+    Notes
+    -----
+    An allocator remembers the last ``u`` (``u_prev``, for the rate limits; :meth:`reset`
+    forgets it) and reuses work arrays: one instance serves one control loop, not several
+    threads at once. Instances pickle with their state.
     """
 
     #: registry name of the strategy

@@ -13,6 +13,14 @@ from scipy.optimize import linprog
 from .base import Allocator, Factorisation, box_origin
 
 
+def _lp_start(Bf, v, lo, hi, sign: float):
+    """Return the box origin, the demand about it and the LP cost ``sign * (last variable)``."""
+    origin = box_origin(lo, hi)
+    c = np.zeros(Bf.shape[1] + 1)
+    c[-1] = sign
+    return origin, v - Bf @ origin, c
+
+
 def bodson_lp(Bf: np.ndarray, v: np.ndarray, lo: np.ndarray, hi: np.ndarray):
     """Solve Bodson's direct-allocation LP: ``max a`` s.t. ``B_f u = a v``, ``lo <= u <= hi``.
 
@@ -37,10 +45,7 @@ def bodson_lp(Bf: np.ndarray, v: np.ndarray, lo: np.ndarray, hi: np.ndarray):
     (0.5, array([1., 1.]))
     """
     m = Bf.shape[1]
-    origin = box_origin(lo, hi)
-    vs = v - Bf @ origin
-    c = np.zeros(m + 1)
-    c[m] = -1.0
+    origin, vs, c = _lp_start(Bf, v, lo, hi, -1.0)
     bounds = np.column_stack([np.append(lo - origin, 0.0), np.append(hi - origin, np.inf)])
     res = linprog(c, A_eq=np.column_stack([Bf, -vs]), b_eq=np.zeros(Bf.shape[0]),
                   bounds=bounds, method="highs")
@@ -79,12 +84,9 @@ def min_linf_lp(Bf: np.ndarray, v: np.ndarray, lo: np.ndarray, hi: np.ndarray):
     (0.5, array([0.5, 0.5]))
     """
     n, m = Bf.shape
-    origin = box_origin(lo, hi)
-    vs = v - Bf @ origin
+    origin, vs, c = _lp_start(Bf, v, lo, hi, 1.0)
     eye = np.eye(m)
     A_ub = np.block([[eye, -(hi - origin)[:, None]], [-eye, (lo - origin)[:, None]]])
-    c = np.zeros(m + 1)
-    c[m] = 1.0
     bounds = [(None, None)] * m + [(0.0, None)]
     res = linprog(c, A_ub=A_ub, b_ub=np.zeros(2 * m), A_eq=np.column_stack([Bf, np.zeros(n)]),
                   b_eq=vs, bounds=bounds, method="highs")
