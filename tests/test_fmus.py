@@ -7,7 +7,6 @@ import ctypes
 import json
 import subprocess
 import sys
-import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -410,29 +409,39 @@ def test_non_finite_inputs_are_held_with_a_warning(fmus, name, inputs):
     fmu.close()
 
 
+#: packages of the project's environment that no FMU may need in its host
+NOT_IN_HOST = ("daqp", "numba", "llvmlite", "dask", "distributed", "libcosimpy", "tqdm")
+
 HOST_SCRIPT = """
-import json, sys
-sys.meta_path[:] = [f for f in sys.meta_path if "editable" not in type(f).__module__.lower()]
+import importlib.abc, json, sys
+BLOCKED = set(sys.argv[1].split(","))
+class Blocker(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in BLOCKED:
+            raise ImportError(f"{name} is not available in this host")
+sys.meta_path[:] = [Blocker()] + [
+    f for f in sys.meta_path if "editable" not in type(f).__module__.lower()]
 sys.path[:] = [p for p in sys.path if "/lib/python" in p]
 from fmpy import simulate_fmu
-before = set(sys.modules)
-result = simulate_fmu(sys.argv[1], stop_time=1.0)
+finite = {}
+for path in sys.argv[2:]:
+    result = simulate_fmu(path, stop_time=1.0)
+    finite[path] = bool(all(abs(result[f][-1]) < 1e300 for f in result.dtype.names))
 import pan_fmu
-new = {name.split(".")[0] for name in set(sys.modules) - before}
-print(json.dumps({"pan_fmu": pan_fmu.__file__, "modules": sorted(new),
-                  "finite": bool(all(abs(result[f][-1]) < 1e300 for f in result.dtype.names))}))
+print(json.dumps({"pan_fmu": pan_fmu.__file__, "finite": finite}))
 """
 
 
 @pytest.mark.slow
-def test_fmu_runs_from_its_own_resources_without_the_installed_package(fmus, tmp_path):
-    """The pan_fmu code an FMU imports is the copy in its resources, not the installed one."""
+def test_fmus_run_from_their_own_resources_in_a_lean_host(fmus, tmp_path):
+    """pan_fmu comes from the FMU's resources (the installed package is hidden), and neither
+    DAQP, numba nor the campaign and co-simulation packages are needed in the host."""
     script = tmp_path / "host.py"
-    script.write_text(textwrap.dedent(HOST_SCRIPT))
-    for name in ("ScalarPlant", "Allocator_n3m6"):
-        done = subprocess.run([sys.executable, str(script), str(fmus[name])], cwd=tmp_path,
-                              capture_output=True, text=True, timeout=120)
-        assert done.returncode == 0, done.stderr
-        report = json.loads(done.stdout.strip().splitlines()[-1])
-        assert "/resources/pan_fmu/" in report["pan_fmu"], report
-        assert report["finite"]
+    script.write_text(HOST_SCRIPT)
+    paths = [str(path) for path in fmus.values()]
+    done = subprocess.run([sys.executable, str(script), ",".join(NOT_IN_HOST), *paths],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    report = json.loads(done.stdout.strip().splitlines()[-1])
+    assert "/resources/pan_fmu/" in report["pan_fmu"], report
+    assert report["finite"] == dict.fromkeys(paths, True)
