@@ -124,6 +124,16 @@ def test_failing_fmu_names_itself_the_call_and_the_time_and_keeps_the_rows(fmus)
     np.testing.assert_allclose(error.result["integ.x"], x, atol=1e-15)
 
 
+def test_fmu_failing_its_initialisation_is_named(fmus):
+    system = loop(fmus)
+    bad = System("init", (Component("integ", fmus["Integrator"], {"k": float("nan")}),
+                          system.components[1]), system.connections, stop_time=1.0, step_size=H)
+    with pytest.raises(CosimError, match=r"FMU 'integ': fmi2ExitInitializationMode failed at t = 0"
+                       ) as caught:
+        simulate(bad)
+    assert len(caught.value.result) == 0 and caught.value.result.dtype.names == ("time",)
+
+
 def test_ssp_round_trip_keeps_structure_parameters_and_experiment(fmus, tmp_path):
     system = loop(fmus, x0=0.123456789012345678, g=-1.0 / 3.0)
     ssp = pack_ssp(system, tmp_path / "loop.ssp")

@@ -48,6 +48,7 @@ from pan_fmu.cosim.system import Component, System, read_ssp
 
 ALGORITHMS = ("jacobi", "gauss-seidel")
 _LOG_LINES = 5
+_ERROR, _FATAL = 3, 4  # fmi2Error, fmi2Fatal
 #: the last log messages of each FMU instance, by instance name
 _LOGS: dict[str, deque[str]] = {}
 
@@ -98,6 +99,8 @@ class _Slave:
         self._callbacks = self._make_callbacks()
         self.call = "fmi2Instantiate"
         self.initialised = False
+        #: FMI status of the call that failed (None: none failed)
+        self.status: int | None = None
 
     def initialise(self, component: Component, start_time: float, stack: ExitStack) -> None:
         """Instantiate, set up, set the parameters, enter and exit initialisation mode."""
@@ -138,9 +141,20 @@ class _Slave:
             setters[variable.type]([variable.valueReference], [value])
 
     def _free(self) -> None:
-        if self.initialised:
-            self.fmu.terminate()
-        self.fmu.freeInstance()
+        """Terminate and free the instance, as far as FMI 2.0 allows after a failed call.
+
+        After fmi2Error only fmi2FreeInstance may follow; after fmi2Fatal no call at all (the
+        instance and its library are left as they are). Never masks the failure.
+        """
+        if self.status == _FATAL:
+            return
+        try:
+            if self.initialised and self.status is None:
+                self.fmu.terminate()
+            self.fmu.freeInstance()
+        except Exception:
+            if self.status is None:
+                raise
 
     def variable(self, name: str, role: str):
         """The model variable ``name``; ``ValueError`` naming ``role`` if there is none."""
@@ -403,6 +417,8 @@ def _open(component: Component, start_time: float, stack: ExitStack) -> _Slave:
 
 
 def _failure(slave: _Slave, time: float, error: Exception, result: np.ndarray) -> CosimError:
+    """The error to raise for ``slave``'s failed call (its status decides what ``_free`` does)."""
+    slave.status = getattr(error, "status", _ERROR)
     detail = str(error)
     if slave.messages:
         detail += "; FMU log: " + " | ".join(slave.messages)

@@ -1,4 +1,7 @@
-"""Test FMU: x(t + h) = x(t) + k h u(t), with x(0) = x0; fails on a step at t >= fail_time."""
+"""Test FMU: x(t + h) = x(t) + k h u(t), x(0) = x0; fails on a step at t >= fail_time.
+
+Its initialisation fails (a Python exception: PythonFMU answers fmi2Fatal) when k is NaN.
+"""
 
 from _structure import DeclaredSlave
 from pythonfmu import Fmi2Causality, Fmi2Variability, Real
@@ -22,6 +25,10 @@ class Integrator(DeclaredSlave):
             self.register_variable(
                 Real(name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.tunable)
             )
+
+    def exit_initialization_mode(self):
+        if self.k != self.k:
+            raise ValueError("k must be a number")
 
     def do_step(self, current_time, step_size):
         if current_time >= self.fail_time:
