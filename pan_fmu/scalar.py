@@ -2,9 +2,12 @@
 
 The plant is dx/dt = A x + B W(t) u with A = 1.2, B = [1 1 1] (the paper's example after
 Casavola & Garone), faults (45). *Assumption* (SPEC 4.1): the plant is continuous-time and
-integrated exactly under a zero-order hold of u over each communication step, with python-control's
-``c2d(..., "zoh")``; the paper's discrete reading x(t+1) = 1.2 x + B W u with gain -2.2 would make
-the closed loop x(t+1) = -x(t) only marginally stable.
+integrated exactly under a zero-order hold of u over each communication step (the matrix
+exponential of the augmented system, what python-control's ``c2d(..., "zoh")`` computes; a test
+checks they agree, and ``ScalarPlant.system`` gives the python-control StateSpace; python-control
+itself is imported only there, so the FMUs need just NumPy and SciPy). The paper's discrete
+reading x(t+1) = 1.2 x + B W u with gain -2.2 would make the closed loop x(t+1) = -x(t) only
+marginally stable.
 
 The three blocks share the contract of README "Timing convention" (see :mod:`pan_fmu.blocks`):
 
@@ -18,8 +21,8 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-import control
 import numpy as np
+from scipy.linalg import expm
 
 from pan_fmu.blocks import as_positive, as_step, as_vector
 from pan_fmu.faults import FaultSchedule, scalar_faults
@@ -56,7 +59,10 @@ class ControllerOutputs(NamedTuple):
 
 
 def zoh(A: float, B: np.ndarray, h: float) -> tuple[float, np.ndarray]:
-    """Exact zero-order-hold discretisation of dx/dt = A x + B u over a step h (python-control).
+    """Exact zero-order-hold discretisation of dx/dt = A x + B u over a step h.
+
+    The exponential of the augmented matrix [[A, B], [0, 0]] h, as ``control.c2d(sys, h, "zoh")``
+    (through SciPy's ``cont2discrete``) computes it.
 
     Returns
     -------
@@ -71,8 +77,11 @@ def zoh(A: float, B: np.ndarray, h: float) -> tuple[float, np.ndarray]:
     >>> round(Ad, 6), np.round(Bd, 6)
     (1.127497, array([0.106247, 0.106247, 0.106247]))
     """
-    discrete = control.c2d(control.ss(A, np.reshape(B, (1, -1)), 1.0, 0.0), h, method="zoh")
-    return float(discrete.A[0, 0]), np.asarray(discrete.B, dtype=float).ravel()
+    B = np.reshape(np.asarray(B, dtype=float), -1)
+    augmented = np.zeros((B.size + 1, B.size + 1))
+    augmented[0, 0], augmented[0, 1:] = A, B
+    exponential = expm(augmented * h)
+    return float(exponential[0, 0]), exponential[0, 1:].copy()
 
 
 class _ZohCache:
@@ -124,8 +133,10 @@ class ScalarPlant:
         self._zoh = _ZohCache(self.A, self.B)
 
     @property
-    def system(self) -> control.StateSpace:
-        """The healthy plant as a continuous-time python-control StateSpace (output x)."""
+    def system(self):
+        """The healthy plant as a continuous-time python-control ``StateSpace`` (output x)."""
+        import control
+
         return control.ss(self.A, self.B.reshape(1, -1), 1.0, 0.0)
 
     @property

@@ -71,6 +71,15 @@ def test_scalar_plant_is_the_exact_zoh_of_the_state_space():
     assert x == pytest.approx(exact, rel=1e-13)
 
 
+@pytest.mark.parametrize("h", [0.1, 0.05, 1.0, 0.2785])
+def test_zoh_is_python_controls_c2d(h):
+    plant = ScalarPlant()
+    discrete = control.c2d(plant.system, h, method="zoh")
+    Ad, Bd = zoh(1.2, np.ones(3), h)
+    assert Ad == pytest.approx(discrete.A[0, 0], rel=1e-14)
+    assert Bd == pytest.approx(discrete.B.ravel(), rel=1e-14)
+
+
 def test_scalar_plant_splits_steps_at_faults():
     """One step of 1 s across the fault at 180 s equals ten steps of 0.1 s."""
     u = np.array([1.0, 2.0, 3.0])
