@@ -234,11 +234,20 @@ def test_malicious_fmu_inside_a_clean_ssp_is_refused(fmus, tmp_path):
      ({"stop_time": 0.95}, "not a whole number of steps"),
      ({"stop_time": -1.0}, "stop_time must be finite and after"),
      ({"record": ["integ.nothing"]}, "'integ' has no variable 'nothing'"),
-     ({"record": ["nobody.x"]}, "names no component")],
+     ({"record": ["nobody.x"]}, "names no component"),
+     ({"record": ["integ.x", "integ.x"]}, "names a variable twice")],
 )
 def test_bad_arguments_are_named(fmus, kwargs, message):
     with pytest.raises(ValueError, match=message):
         simulate(loop(fmus), **kwargs)
+
+
+def test_missing_fmu_of_a_python_system_is_named(fmus, tmp_path):
+    system = loop(fmus)
+    gone = System("gone", (system.components[0], Component("gain", tmp_path / "none.fmu")),
+                  system.connections, stop_time=1.0, step_size=H)
+    with pytest.raises(ValueError, match=r"component 'gain': the FMU .*none.fmu is missing"):
+        simulate(gone)
 
 
 def test_unknown_parameter_is_named(fmus):

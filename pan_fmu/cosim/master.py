@@ -81,6 +81,8 @@ class _Slave:
         self.name = component.name
         self.messages = _LOGS.setdefault(self.name, deque(maxlen=_LOG_LINES))
         self.messages.clear()
+        if not Path(component.source).is_file():
+            raise ValueError(f"component {self.name!r}: the FMU {component.source} is missing")
         description = read_model_description(str(component.source), validate=False)
         if description.coSimulation is None:
             raise ValueError(f"component {self.name!r}: {component.source} is no co-simulation FMU")
@@ -286,6 +288,8 @@ def _recorded(slaves: dict[str, _Slave], record: Sequence[str] | None) -> list[s
         return [f"{name}.{v.name}" for name, slave in slaves.items()
                 for v in slave.variables.values()
                 if v.causality == "output" and v.type in ("Real", "Integer", "Boolean")]
+    if len(set(record)) != len(record):
+        raise ValueError(f"record: names a variable twice ({list(record)})")
     for field in record:
         component, _, variable = field.partition(".")
         if component not in slaves:
