@@ -195,29 +195,48 @@ def run_metrics(result: np.ndarray, settings: RunSettings) -> dict[str, object]:
     return dict(metrics.summarize(result, settings.model))
 
 
-def _scalar_states(results, model):
+#: how the figures name each scenario
+SCENARIO_TITLES = {"scalar": "Scalar plant (4.1)", "vessel": "Supply vessel (4.2)"}
+
+
+def _title(what: str, settings: RunSettings) -> str:
+    """A figure title with the settings that change the picture."""
+    model = settings.model
+    return (f"{SCENARIO_TITLES[settings.scenario]}: {what}\nRLS "
+            f"{'on' if model.adaptive else 'off'}, excitation {model.excitation:g}")
+
+
+def _scalar_states(results, settings: RunSettings):
+    model = settings.model
     return figures.scalar_state_figure(results, [model.umin], [model.umax], model.reference,
-                                       model.faults.times)
+                                       model.faults.times, _title("state x, signals u", settings))
 
 
-def _estimates(results, model):
-    return figures.estimate_figure(results, model.faults.times)
+def _estimates(results, settings: RunSettings):
+    return figures.estimate_figure(results, settings.model.faults.times,
+                                   _title("effectiveness w estimated by RLS", settings))
 
 
-def _positions(results, model):
-    return figures.position_figure(results, model.reference, model.faults.times)
+def _positions(results, settings: RunSettings):
+    model = settings.model
+    return figures.position_figure(results, model.reference, model.faults.times,
+                                   _title("position and heading", settings))
 
 
-def _thrusts(results, model):
+def _thrusts(results, settings: RunSettings):
+    model = settings.model
     m = model.B_matrix.shape[1]
-    return figures.thrust_figure(results, [model.umin] * m, [model.umax] * m, model.faults.times)
+    return figures.thrust_figure(results, [model.umin] * m, [model.umax] * m, model.faults.times,
+                                 _title("thruster signals and their bounds", settings))
 
 
-def _virtual_controls(results, model):
-    return figures.virtual_control_figure(results, model.B_matrix, model.faults.times)
+def _virtual_controls(results, settings: RunSettings):
+    model = settings.model
+    return figures.virtual_control_figure(results, model.B_matrix, model.faults.times,
+                                          _title("virtual controls v and B W u", settings))
 
 
-#: scenario -> figure name -> ``draw(results, model) -> Figure``
+#: scenario -> figure name -> ``draw(results, settings) -> Figure``
 FIGURES: dict[str, dict[str, Callable]] = {
     "scalar": {"states": _scalar_states, "estimates": _estimates},
     "vessel": {"positions": _positions, "thrusts": _thrusts,
@@ -254,8 +273,7 @@ def write_figures(results: Mapping[str, np.ndarray], settings: RunSettings, out:
         The files written, ``[<prefix>_]<name>.png``.
     """
     prefix = prefix or {}
-    model = settings.model
-    return [figures.save(draw(results, model),
+    return [figures.save(draw(results, settings),
                          out / "_".join(filter(None, (prefix.get(name), name + ".png"))))
             for name, draw in FIGURES[settings.scenario].items()]
 

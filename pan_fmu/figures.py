@@ -102,7 +102,8 @@ def panel_grid(results: Results, rows: Sequence[Row], title: str,
     title : str
         The figure's title.
     events : sequence of float, optional
-        Times (s) marked by a vertical line in every panel, e.g. the fault times.
+        Times (s) marked by a vertical line in every panel where they fall within the
+        result's time span, e.g. the fault times.
 
     Returns
     -------
@@ -110,7 +111,7 @@ def panel_grid(results: Results, rows: Sequence[Row], title: str,
     """
     if not results:
         raise ValueError("results: at least one result is needed to draw a figure")
-    figure = Figure(figsize=(2.6 * len(results) + 1.2, 1.5 * len(rows) + 1.0),
+    figure = Figure(figsize=(max(5.0, 2.6 * len(results) + 1.2), 1.5 * len(rows) + 1.2),
                     layout="constrained")
     axes = figure.subplots(len(rows), len(results), sharex=True, sharey="row", squeeze=False)
     for col, (name, result) in enumerate(results.items()):
@@ -127,10 +128,12 @@ def panel_grid(results: Results, rows: Sequence[Row], title: str,
 
 
 def _draw_panel(ax, result: np.ndarray, row: Row, events: Sequence[float]) -> None:
+    time = result["time"]
     for values, style in row.curves(result):
-        ax.plot(result["time"], values, **style)
+        ax.plot(time, values, **style)
     for event in events:
-        ax.axvline(event, **_EVENT_STYLE)
+        if time[0] <= event <= time[-1]:
+            ax.axvline(event, **_EVENT_STYLE)
     for bound in row.bounds:
         ax.axhline(bound, **_BOUND_STYLE)
     ax.grid(True, alpha=0.3)
@@ -192,7 +195,7 @@ def scalar_state_figure(results: Results, umin: Sequence[float], umax: Sequence[
 
 
 def estimate_figure(results: Results, events: Sequence[float] = (),
-                    title: str = "Scalar plant: effectiveness estimated by RLS") -> Figure:
+                    title: str = "Effectiveness estimated by RLS") -> Figure:
     """The paper's Figure 9 (Figure 10 with the excitation on): RLS estimates of w.
 
     One row per actuator: the allocator's estimate ``w_hat[j]`` and, dashed, the plant's true
