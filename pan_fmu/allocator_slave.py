@@ -31,6 +31,8 @@ RLS_DESCRIPTIONS = {
     "p_max": "RLS upper bound on the eigenvalues of P",
     "jump_steps": "RLS consecutive jumps that reset the covariance (0: never)",
 }
+#: RLS settings in the units of y (the others are dimensionless)
+RLS_IN_UNITS_OF_Y = ("jump_floor", "min_regressor")
 
 
 class AllocatorSlave(BlockSlave):
@@ -55,7 +57,8 @@ class AllocatorSlave(BlockSlave):
         B = sc.B_matrix
         self.n, self.m = B.shape
         ones = np.ones(self.m)
-        self.parameter("B", B, None, "nominal control matrix B (units of v per unit of u)")
+        self.parameter("B", B, self.force_unit, "nominal control matrix B (units of v per unit "
+                       "of u)", unit_axis=0)
         self.parameter("umin", sc.umin * ones, "1", "lower bound of each actuator command")
         self.parameter("umax", sc.umax * ones, "1", "upper bound of each actuator command")
         self.parameter("method", "pan", None, "allocation method: " + " | ".join(ALLOCATORS))
@@ -64,7 +67,7 @@ class AllocatorSlave(BlockSlave):
             value = np.array(getattr(sc.rls, field.name))
             description = RLS_DESCRIPTIONS.get(
                 field.name, f"RLS setting {field.name} (pan_fmu.estimation.RLSSettings)")
-            self.parameter(f"rls_{field.name}", value, "1" if value.dtype.kind == "f" else None,
+            self.parameter(f"rls_{field.name}", value, self._rls_unit(field.name, value),
                            description)
         self.parameter("excitation", sc.excitation, "1",
                        "null-space excitation amplitude, fraction of the half-range (0: off)")
@@ -83,6 +86,15 @@ class AllocatorSlave(BlockSlave):
                     "3 invalid input", depends_on=depends, integer=True)
         self.output("iterations", (), None, "iterations of the allocation search",
                     depends_on=depends, integer=True)
+
+    def _rls_unit(self, name: str, value: np.ndarray) -> str | None:
+        """Unit of the RLS setting ``name``: that of y, "1", or none (Integer, Boolean, or in
+        the units of a y whose units differ per element)."""
+        if value.dtype.kind != "f":
+            return None
+        if name in RLS_IN_UNITS_OF_Y:
+            return self.force_unit if isinstance(self.force_unit, str) else None
+        return "1"
 
     def make_block(self, p):
         if p["method"] not in ALLOCATORS:

@@ -138,11 +138,28 @@ class BlockSlave(Fmi2Slave):
 
     # --- declaring variables -------------------------------------------------------------------
 
-    def parameter(self, name: str, value: Any, unit: Unit, description: str) -> None:
-        """Declare a fixed parameter (scalar, vector or matrix) with its start value."""
+    def parameter(
+        self, name: str, value: Any, unit: Unit, description: str, unit_axis: int = -1
+    ) -> None:
+        """Declare a fixed parameter (scalar, vector or matrix) with its start value.
+
+        Parameters
+        ----------
+        name : str
+            Base name; elements are ``name[i]`` or ``name[i,j]``.
+        value : scalar or array_like
+            Start value; its dtype gives the FMI type (float Real, int Integer, bool Boolean,
+            str String).
+        unit : str, tuple of str or None
+            Unit, or one unit per index along ``unit_axis``.
+        description : str
+            Description of every element.
+        unit_axis : int
+            Axis along which a tuple of units applies (default the last: one per column).
+        """
         array = np.array(value)
         self._declare(name, array, Fmi2Causality.parameter, Fmi2Variability.fixed, unit,
-                      description, Fmi2Initial.exact)
+                      description, Fmi2Initial.exact, unit_axis)
         self.parameter_names.append(name)
 
     def input(self, name: str, shape: tuple[int, ...], unit: Unit, description: str) -> None:
@@ -183,7 +200,9 @@ class BlockSlave(Fmi2Slave):
         self.output_dependencies[name] = depends_on
         self.initial_dependencies[name] = initial_from
 
-    def _declare(self, name, array, causality, variability, unit, description, initial) -> None:
+    def _declare(
+        self, name, array, causality, variability, unit, description, initial, unit_axis=-1
+    ) -> None:
         per_column = isinstance(unit, tuple)
         for known in unit if per_column else (unit,):
             if known is not None and known not in UNITS:
@@ -205,7 +224,7 @@ class BlockSlave(Fmi2Slave):
                 ),
                 nested=False,
             )
-            element_unit = unit[index[-1]] if per_column else unit
+            element_unit = unit[index[unit_axis]] if per_column else unit
             if element_unit is not None:
                 self.units[element] = element_unit
 
