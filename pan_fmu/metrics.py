@@ -179,10 +179,10 @@ def summarize(result: np.ndarray, scenario) -> dict[str, float]:
     """Every metric of one run of ``scenario`` (a ScalarScenario or VesselScenario), flat.
 
     Keys: ``iae <field>``; per fault k (1-based) ``peak <k>`` (largest tracking error in its
-    window), ``recovery <k> (s)`` and ``identified <k> (s)``;
+    window), ``recovery <k> (s)`` and ``identified <k> (s)``, for the faults within the run;
     ``violations``, ``max excess``, ``alloc err rms``, ``alloc err max``, ``w err final``.
     """
-    faults = scenario.faults.times
+    faults = scenario.faults.times[scenario.faults.times <= result["time"][-1]]
     tracked = scenario.tracked()
     out = {f"iae {name}": value for name, value in tracking_iae(result, tracked).items()}
     events = scenario.events()
