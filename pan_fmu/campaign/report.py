@@ -121,9 +121,12 @@ def plot_distributions(rows: Sequence[dict[str, str]], headlines: Sequence[Headl
     import matplotlib.pyplot as plt
 
     allocs = allocators_of(rows)
-    fig, axes = plt.subplots(1, len(headlines), figsize=(3.6 * len(headlines), 3.4),
-                             squeeze=False)
-    for ax, h in zip(axes[0], headlines, strict=True):
+    ncols = min(3, len(headlines))
+    nrows = -(-len(headlines) // ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.2 * ncols, 3.3 * nrows), squeeze=False)
+    for ax in axes.flat[len(headlines):]:
+        ax.set_visible(False)
+    for ax, h in zip(axes.flat, headlines, strict=False):
         data = [_values(rows, a, h.column) for a in allocs]
         finite = [d[np.isfinite(d)] for d in data]
         labels = [a + (f"\n{d.size - f.size} inf" if d.size > f.size else "")
@@ -132,7 +135,7 @@ def plot_distributions(rows: Sequence[dict[str, str]], headlines: Sequence[Headl
         ax.set_title(h.label, fontsize=10)
         ax.set_ylabel(h.unit)
         ax.grid(True, alpha=0.3)
-    fig.suptitle(f"{len(rows)} runs")
+    fig.suptitle(f"{len(rows)} runs: distribution over the ok runs, per allocator")
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path, dpi=110)
