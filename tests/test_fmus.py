@@ -215,6 +215,25 @@ def test_interface_units_descriptions_and_structure(fmus):
         assert by_index  # indices resolve (FMPy resolved dependencies by index above)
 
 
+def test_initial_unknowns_name_the_parameters_behind_each_start(fmus):
+    def initial(name):
+        md = read_model_description(str(fmus[name]))
+        return {u.variable.name: {d.name.split("[")[0] for d in u.dependencies}
+                for u in md.initialUnknowns}
+
+    plant, allocator = initial("ScalarPlant"), initial("Allocator_n3m6")
+    assert plant["x"] == {"x0"}
+    assert plant["w[2]"] == {"fault_count", "fault_time", "fault_w", "fault_stuck", "fault_value"}
+    assert allocator["u[1]"] == set() and allocator["w_hat[6]"] == {"w0"}
+    assert initial("SupplyVessel")["nu[3]"] == {"nu0"}
+
+
+def test_build_is_incremental(fmus):
+    stamps = {name: path.stat().st_mtime_ns for name, path in fmus.items()}
+    again = build_all(next(iter(fmus.values())).parent)
+    assert {path.stem: path.stat().st_mtime_ns for path in again} == stamps
+
+
 def test_units_are_defined_with_bis_factors(fmus):
     md = read_model_description(str(fmus["SupplyVessel"]))
     units = {u.name: u.baseUnit for u in md.unitDefinitions}
