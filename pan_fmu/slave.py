@@ -116,6 +116,24 @@ class BlockSlave(Fmi2Slave):
     checks_inputs : bool
         True when the block itself reports non-finite inputs (the allocator, with its
         ``invalid-input`` status); otherwise they are replaced by their last finite value.
+
+    Examples
+    --------
+    A slave script (``models/panfmu_scalar_controller.py`` is this, with more parameters)::
+
+        balance_module_references(globals())
+
+        class ScalarController(BlockSlave):
+            block_inputs = ("x",)
+
+            def __init__(self, **kwargs):
+                super().__init__(**kwargs)
+                self.parameter("gain", -2.2, "1/s", "feedback gain K")
+                self.input("x", (), "1", "measured plant state x")
+                self.output("v", (1,), "1/s", "virtual control v", depends_on=("x",))
+
+            def make_block(self, p):
+                return scalar.ScalarController(gain=p["gain"])
     """
 
     block_inputs: ClassVar[tuple[str, ...]] = ()
@@ -131,7 +149,6 @@ class BlockSlave(Fmi2Slave):
         self.output_dependencies: dict[str, tuple[str, ...]] = {}
         self.initial_dependencies: dict[str, tuple[str, ...]] = {}
         self.parameter_names: list[str] = []
-        self.input_names: list[str] = []
         self.output_names: list[str] = []
         self.block: Any = None
         self.last_finite: dict[str, Any] = {}
@@ -166,7 +183,6 @@ class BlockSlave(Fmi2Slave):
         """Declare a continuous Real input, start value 0 (README: u = 0, v = 0, y = 0)."""
         self._declare(name, np.zeros(shape), Fmi2Causality.input, Fmi2Variability.continuous,
                       unit, description, None)
-        self.input_names.append(name)
 
     def output(
         self,
