@@ -253,7 +253,7 @@ PAPER_FIGURES: dict[tuple[str, bool], dict[str, str]] = {
 
 
 def write_figures(results: Mapping[str, np.ndarray], settings: RunSettings, out: Path,
-                  prefix: Mapping[str, str] | None = None) -> list[Path]:
+                  prefix: Mapping[str, str] | None = None, dpi: int = 110) -> list[Path]:
     """Draw and save the scenario's figures of ``results`` (label -> result) into ``out``.
 
     Parameters
@@ -266,6 +266,8 @@ def write_figures(results: Mapping[str, np.ndarray], settings: RunSettings, out:
         The folder of the PNG files.
     prefix : mapping of str to str, optional
         Figure name -> prefix of its file name (e.g. the paper's figure number).
+    dpi : int, optional
+        Resolution of the PNG files.
 
     Returns
     -------
@@ -274,7 +276,7 @@ def write_figures(results: Mapping[str, np.ndarray], settings: RunSettings, out:
     """
     prefix = prefix or {}
     return [figures.save(draw(results, settings),
-                         out / "_".join(filter(None, (prefix.get(name), name + ".png"))))
+                         out / "_".join(filter(None, (prefix.get(name), name + ".png"))), dpi)
             for name, draw in FIGURES[settings.scenario].items()]
 
 
@@ -335,8 +337,8 @@ METRICS_NOTE = (
 )
 
 
-def run_experiment(settings: RunSettings, out: str | Path,
-                   build_dir: str | Path = BUILD_DIR) -> Path:
+def run_experiment(settings: RunSettings, out: str | Path, build_dir: str | Path = BUILD_DIR,
+                   dpi: int = 110) -> Path:
     """``pan-fmu run``: one co-simulation, its CSV, figures and report.
 
     Parameters
@@ -347,6 +349,8 @@ def run_experiment(settings: RunSettings, out: str | Path,
         Output folder: ``result.csv`` (FMPy's CSV), the PNG figures, ``report.md``.
     build_dir : str or Path, optional
         Where the scenario archives are.
+    dpi : int, optional
+        Resolution of the figures.
 
     Returns
     -------
@@ -358,7 +362,7 @@ def run_experiment(settings: RunSettings, out: str | Path,
     label = settings.allocator
     results = simulate_runs({label: settings}, build_dir, desc=f"run {settings.scenario}")
     write_csv(out / "result.csv", results[label])
-    paths = write_figures(results, settings, out)
+    paths = write_figures(results, settings, out, dpi=dpi)
     metrics = {label: run_metrics(results[label], settings)}
     return write_report(out / "report.md", f"{settings.scenario} scenario, {label}",
                         settings.describe(), metrics, paths, [METRICS_NOTE])
@@ -402,7 +406,7 @@ def _label(allocator: str, excitation_on: bool, scenario: str) -> str:
 
 
 def compare(scenario: str, out: str | Path, allocators: Sequence[str] = ALLOCATORS,
-            build_dir: str | Path = BUILD_DIR, **options) -> Path:
+            build_dir: str | Path = BUILD_DIR, dpi: int = 110, **options) -> Path:
     """``pan-fmu compare``: every allocator on the same seed, figures side by side, one table.
 
     Parameters
@@ -415,6 +419,8 @@ def compare(scenario: str, out: str | Path, allocators: Sequence[str] = ALLOCATO
         Default every allocator.
     build_dir : str or Path, optional
         Where the scenario archives are.
+    dpi : int, optional
+        Resolution of the figures.
     **options
         Other fields of :class:`RunSettings` (excitation, seed, stop_time, algorithm).
 
@@ -430,19 +436,22 @@ def compare(scenario: str, out: str | Path, allocators: Sequence[str] = ALLOCATO
     (out / "results").mkdir(parents=True, exist_ok=True)
     for label, result in results.items():
         write_csv(out / "results" / f"{label}.csv", result)
-    paths: list[Path] = []
-    for pe in dict.fromkeys(pe for _, pe in runs):
-        subset = {name: results[_label(name, pe, scenario)] for name, e in runs if e == pe}
-        paths += write_figures(subset, runs[next(iter(subset)), pe], out,
-                               PAPER_FIGURES[scenario, pe])
+    paths = [path for pe in dict.fromkeys(pe for _, pe in runs)
+             for path in write_figures(
+                 {name: results[_label(name, pe, scenario)] for name in allocators},
+                 runs[allocators[0], pe], out, PAPER_FIGURES[scenario, pe], dpi)]
     metrics = {label: run_metrics(results[label], settings)
                for label, settings in labelled.items()}
     shared = {k: v for k, v in next(iter(runs.values())).describe().items()
               if k not in ("allocator", "excitation")}
     shared["excitation"] = " and ".join(sorted({f"{s.model.excitation:g}" for s in runs.values()}))
-    shared["runs"] = ", ".join(labelled)
+    notes = [METRICS_NOTE]
+    if scenario == "scalar":
+        notes.append("Runs `<allocator>` have the excitation off (Figures 8-9), runs "
+                     "`<allocator>-pe` have it on (Figures 10-11, the paper's \"increasing PE "
+                     "degree\").")
     return write_report(out / "report.md", f"{scenario} scenario: {', '.join(allocators)}", shared,
-                        metrics, paths, [METRICS_NOTE])
+                        metrics, paths, notes, label="run")
 
 
 def _number(kind: type, low: float, strict: bool) -> Callable[[str], float | int]:
@@ -485,6 +494,12 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--build-dir", type=Path, default=BUILD_DIR, metavar="DIR",
                         help="where `pan-fmu build` put scalar.ssp and vessel.ssp "
                              "(default build)")
+    _add_dpi(parser)
+
+
+def _add_dpi(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--dpi", type=_number(int, 20, False), default=110,
+                        help="resolution of the PNG figures (default 110)")
 
 
 def configure_run(parser: argparse.ArgumentParser) -> None:
@@ -566,7 +581,7 @@ def run_run(args: argparse.Namespace) -> int:
     def work() -> Path:
         settings = RunSettings(args.scenario, args.allocator, adaptive=not args.no_adapt,
                                **_options(args))
-        return run_experiment(settings, out, args.build_dir)
+        return run_experiment(settings, out, args.build_dir, args.dpi)
 
     return _guarded("run", work, out / "result.csv")
 
@@ -575,7 +590,7 @@ def run_compare(args: argparse.Namespace) -> int:
     """``pan-fmu compare``: see :func:`compare`."""
     out = args.out or Path("out") / args.scenario
     return _guarded("compare", lambda: compare(args.scenario, out, args.allocators,
-                                               args.build_dir, **_options(args)))
+                                               args.build_dir, args.dpi, **_options(args)))
 
 
 #: the phases of ``pan-fmu demo``, in order: name -> its command line (``extra``: the options
@@ -632,6 +647,7 @@ def configure_demo(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--build-dir", type=Path, default=BUILD_DIR, metavar="DIR",
                         help="where the comparisons find scalar.ssp and vessel.ssp (default "
                              "build, where the build phase puts them)")
+    _add_dpi(parser)
 
 
 def run_demo(args: argparse.Namespace) -> int:
@@ -640,7 +656,8 @@ def run_demo(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    extra = ["--allocators", ",".join(args.allocators), "--build-dir", str(args.build_dir)]
+    extra = ["--allocators", ",".join(args.allocators), "--build-dir", str(args.build_dir),
+             "--dpi", str(args.dpi)]
     if args.stop_time is not None:
         extra += ["--stop-time", repr(args.stop_time)]
     for number, phase in enumerate(args.phases, start=1):

@@ -106,7 +106,8 @@ def metrics_table(metrics: Mapping[str, Metrics], first: str = "allocator") -> s
 
 
 def render_report(title: str, settings: Mapping[str, object], metrics: Mapping[str, Metrics],
-                  figures: Sequence[str | Path] = (), notes: Sequence[str] = ()) -> str:
+                  figures: Sequence[str | Path] = (), notes: Sequence[str] = (),
+                  label: str = "allocator") -> str:
     """The Markdown text of a report.
 
     Parameters
@@ -121,6 +122,8 @@ def render_report(title: str, settings: Mapping[str, object], metrics: Mapping[s
         Image files, linked relative to the report's folder.
     notes : sequence of str, optional
         Paragraphs appended at the end (definitions of the metrics, comparison with the paper).
+    label : str, optional
+        Title of the metrics table's first column, the run labels.
 
     Returns
     -------
@@ -128,7 +131,7 @@ def render_report(title: str, settings: Mapping[str, object], metrics: Mapping[s
     """
     parts = [f"# {title}", "## Settings",
              markdown_table(["setting", "value"], list(settings.items())),
-             "## Metrics", metrics_table(metrics)]
+             "## Metrics", metrics_table(metrics, label)]
     if figures:
         parts.append("## Figures")
         parts.extend(f"![{Path(path).stem}]({Path(path).name})" for path in figures)
