@@ -229,9 +229,9 @@ def test_initial_unknowns_name_the_parameters_behind_each_start(fmus):
 
 
 def test_build_is_incremental(fmus):
-    stamps = {name: path.stat().st_mtime_ns for name, path in fmus.items()}
-    again = build_all(next(iter(fmus.values())).parent)
-    assert {path.stem: path.stat().st_mtime_ns for path in again} == stamps
+    folder = next(iter(fmus.values())).parent
+    first = {path: path.stat().st_mtime_ns for path in build_all(folder)}
+    assert {path: path.stat().st_mtime_ns for path in build_all(folder)} == first
 
 
 def test_units_are_defined_with_bis_factors(fmus):
