@@ -243,12 +243,15 @@ FIGURES: dict[str, dict[str, Callable]] = {
                "virtual_controls": _virtual_controls, "estimates": _estimates},
 }
 
-#: (scenario, excitation on) -> figure name -> the paper's figure it reproduces
+#: (scenario, excitation on) -> figure name -> prefix of its file: the paper's figure it
+#: reproduces (the vessel's estimates are in no figure of the paper)
 PAPER_FIGURES: dict[tuple[str, bool], dict[str, str]] = {
     ("scalar", False): {"states": "fig08", "estimates": "fig09"},
     ("scalar", True): {"states": "fig11", "estimates": "fig10"},
-    ("vessel", False): {"positions": "fig13", "thrusts": "fig14", "virtual_controls": "fig15"},
-    ("vessel", True): {"positions": "fig13", "thrusts": "fig14", "virtual_controls": "fig15"},
+    ("vessel", False): {"positions": "fig13", "thrusts": "fig14", "virtual_controls": "fig15",
+                        "estimates": "vessel"},
+    ("vessel", True): {"positions": "fig13", "thrusts": "fig14", "virtual_controls": "fig15",
+                       "estimates": "vessel"},
 }
 
 

@@ -169,7 +169,8 @@ def test_compare_vessel_draws_figures_13_to_15(capsys, tmp_path, build_dir):
     status, _, _ = cli(capsys, "compare", "vessel", "--allocators", "direct,pan", "--seed", "2",
                        "--stop-time", "2", "--out", tmp_path, "--build-dir", build_dir)
     assert status == 0
-    for name in ("fig13_positions", "fig14_thrusts", "fig15_virtual_controls", "estimates"):
+    for name in ("fig13_positions", "fig14_thrusts", "fig15_virtual_controls",
+                 "vessel_estimates"):
         assert_png(tmp_path / f"{name}.png")
     pan = read_csv(tmp_path / "results" / "pan.csv")
     assert_same_run(pan, loop_of(RunSettings("vessel", "pan", seed=2, stop_time=2.0)),
