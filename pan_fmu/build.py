@@ -19,6 +19,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import warnings
 import zipfile
 from pathlib import Path
 
@@ -68,8 +69,9 @@ def compile_front(dest: Path) -> Path | None:
     Returns
     -------
     pathlib.Path or None
-        The shared library, or None on a platform other than Linux x86-64 (the FMU then keeps
-        PythonFMU's binary alone, whose only error status is fmi2Fatal).
+        The shared library, or None on a platform other than Linux x86-64 or without a working
+        C compiler ``cc`` (with a warning): the FMUs then keep PythonFMU's binary alone, whose
+        only error status is fmi2Fatal.
     """
     if not (sys.platform.startswith("linux") and sys.maxsize > 2**32):
         return None
@@ -79,7 +81,13 @@ def compile_front(dest: Path) -> Path | None:
     headers = Path(fmpy.__file__).parent / "c-code"
     command = ["cc", "-shared", "-fPIC", "-O2", "-Wall", f"-I{headers}", str(FRONT_SOURCE),
                "-o", str(output), "-ldl"]
-    subprocess.run(command, check=True, capture_output=True, text=True)
+    try:
+        subprocess.run(command, check=True, capture_output=True, text=True)
+    except (OSError, subprocess.CalledProcessError) as exc:
+        detail = getattr(exc, "stderr", "") or exc
+        warnings.warn(f"cannot compile {FRONT_SOURCE.name} ({detail}); the FMUs keep "
+                      "PythonFMU's binary alone (errors become fmi2Fatal)", stacklevel=2)
+        return None
     return output
 
 
