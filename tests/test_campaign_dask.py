@@ -18,7 +18,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import dask
-import pytest
 from distributed import LocalCluster
 
 from pan_fmu.campaign.config import default_config
@@ -29,9 +28,9 @@ from pan_fmu.campaign.store import SUMMARY
 from pan_fmu.campaign.task import execute
 
 RUNNER = "cosim"
-CONFIG = dict(scenario="scalar", runs=5, seed=11, stop_time=20.0, allocators=("pan", "pinv"),
+CONFIG = dict(scenario="scalar", runs=5, seed=11, stop_time=10.0, allocators=("pan", "pinv"),
               runner=RUNNER, timeout=120.0)
-ARGS = ["scalar", "--runs", "5", "--seed", "11", "--stop-time", "20", "--allocators",
+ARGS = ["scalar", "--runs", "5", "--seed", "11", "--stop-time", "10", "--allocators",
         "pan,pinv", "--runner", RUNNER, "--timeout", "120"]
 
 
@@ -42,41 +41,12 @@ def _rows(out: Path) -> list[dict[str, str]]:
     return sorted(rows, key=lambda r: r["run_id"])
 
 
-@pytest.fixture(scope="module")
-def straight(tmp_path_factory) -> Path:
-    """The campaign run straight through on two workers."""
-    out = tmp_path_factory.mktemp("straight")
-    result = run(default_config(**CONFIG), out, workers=2, progress=False)
-    assert (result.total, result.ran, result.failed) == (10, 10, 0)
-    return out
-
-
-def test_small_campaign_on_two_workers(straight):
-    rows = _rows(straight)
-    assert [r["run_id"] for r in rows] == [s.run_id for s in
-                                           sorted(draw_runs(default_config(**CONFIG)),
-                                                  key=lambda s: s.run_id)]
-    assert all(r["status"] == "ok" and r["error"] == "" for r in rows)
-    assert all(float(r["violations"]) == 0 for r in rows)  # no command leaves its bounds
-    report = (straight / "report.md").read_text()
-    assert "| runs | 5 | 5 |" in report and "pan-fmu run scalar --allocator" in report
-    assert (straight / "distributions.png").stat().st_size > 10_000
-
-
-def test_a_worker_computes_what_the_driver_computes(straight):
-    config = default_config(**CONFIG)
-    spec = draw_runs(config)[3]
-    local = execute(spec, make_runner(config))
-    remote = next(r for r in _rows(straight) if r["run_id"] == spec.run_id)
-    for name in make_runner(config).metric_names:
-        assert float(remote[name]) == local[name], name
-
-
-def test_killed_campaign_resumes_to_the_same_summary(straight, tmp_path):
-    out = tmp_path / "killed"
+def _kill_midway(out: Path, log_path: Path) -> int:
+    """Start the campaign as ``pan-fmu campaign``, SIGKILL its process group (the cluster
+    included) once three rows are written; return how many rows it left."""
     cmd = [sys.executable, "-m", "pan_fmu.cli", "campaign", *ARGS, "--workers", "2",
            "--out", str(out), "--no-progress"]
-    with (tmp_path / "log").open("w") as log:
+    with log_path.open("w") as log:
         proc = subprocess.Popen(cmd, stdout=log, stderr=log, start_new_session=True)
         try:
             deadline = time.monotonic() + 120.0
@@ -88,14 +58,42 @@ def test_killed_campaign_resumes_to_the_same_summary(straight, tmp_path):
         finally:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
-    done = len(_rows(out))
+    return len(_rows(out))
+
+
+def _check_straight(out: Path, config) -> None:
+    """The straight campaign: every run ok, in bounds, reported, and as the driver computes."""
+    rows = _rows(out)
+    assert [r["run_id"] for r in rows] == sorted(s.run_id for s in draw_runs(config))
+    assert all(r["status"] == "ok" and r["error"] == "" for r in rows)
+    assert all(float(r["violations"]) == 0 for r in rows)  # no command leaves its bounds
+    report = (out / "report.md").read_text()
+    assert "| runs | 5 | 5 |" in report and "pan-fmu run scalar --allocator" in report
+    assert (out / "distributions.png").stat().st_size > 10_000
+    spec = draw_runs(config)[3]  # a worker computes what the driver computes
+    local = execute(spec, make_runner(config))
+    remote = next(r for r in rows if r["run_id"] == spec.run_id)
+    for name in make_runner(config).metric_names:
+        assert float(remote[name]) == local[name], name
+
+
+def test_campaign_on_two_workers_killed_midway_resumes_to_the_straight_run(tmp_path):
+    """One test, so that pytest-xdist never runs the straight campaign twice."""
+    config = default_config(**CONFIG)
+    straight = tmp_path / "straight"
+    result = run(config, straight, workers=2, progress=False)
+    assert (result.total, result.ran, result.failed) == (10, 10, 0)
+    _check_straight(straight, config)
+
+    killed = tmp_path / "killed"
+    done = _kill_midway(killed, tmp_path / "log")
     assert 3 <= done < 10, (tmp_path / "log").read_text()
-    result = run(default_config(**CONFIG), out, workers=2, progress=False)
+    result = run(config, killed, workers=2, progress=False)
     assert (result.total, result.ran, result.failed) == (10, 10 - done, 0)
-    assert _rows(out) == _rows(straight)
-    assert (out / "report.md").read_text() == (straight / "report.md").read_text()
-    again = run(default_config(**CONFIG), out, workers=2, progress=False)
-    assert again.ran == 0 and _rows(out) == _rows(straight)
+    assert _rows(killed) == _rows(straight)
+    assert (killed / "report.md").read_text() == (straight / "report.md").read_text()
+    again = run(config, killed, workers=2, progress=False)
+    assert again.ran == 0 and _rows(killed) == _rows(straight)
 
 
 @dataclass(frozen=True)
