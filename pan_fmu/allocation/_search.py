@@ -98,54 +98,69 @@ def _dot(a, b):
 
 
 @_jit
-def least_squares(M, b):
-    """Return ``argmin ||M x - b||`` by modified Gram-Schmidt QR of the columns of ``M``.
+def least_squares(C, use, b, x):
+    """Fill ``x`` with ``argmin ||sum_i x_i C[i] - b||`` over the rows ``i`` where ``use[i]``.
 
-    A column that depends on earlier ones gets the coefficient 0 (a basic solution).
+    Modified Gram-Schmidt (twice) on the chosen rows of ``C`` (the columns of the usual
+    ``M = C^T``); a row that depends on earlier ones, or is not chosen, gets ``x_i = 0``.
 
     Parameters
     ----------
-    M : ndarray, shape (p, k)
+    C : ndarray, shape (k, p)
+    use : ndarray of bool, shape (k,)
     b : ndarray, shape (p,)
-
-    Returns
-    -------
-    ndarray, shape (k,)
+    x : ndarray, shape (k,)
+        Output.
     """
-    p, k = M.shape
-    Q = np.empty((p, k))
+    k, p = C.shape
+    Q = np.empty((k, p))
     R = np.zeros((k, k))
     keep = np.zeros(k, dtype=np.bool_)
     for j in range(k):
-        col = M[:, j].copy()
+        x[j] = 0.0
+        if not use[j]:
+            continue
+        for c in range(p):
+            Q[j, c] = C[j, c]
         for _ in range(2):
             for i in range(j):
                 if keep[i]:
-                    c = _dot(Q[:, i], col)
-                    R[i, j] += c
-                    col -= c * Q[:, i]
-        nrm = np.sqrt(_dot(col, col))
-        if nrm > 1e-12 * max(np.sqrt(_dot(M[:, j], M[:, j])), 1e-300):
+                    proj = _dot(Q[i], Q[j])
+                    R[i, j] += proj
+                    for c in range(p):
+                        Q[j, c] -= proj * Q[i, c]
+        nrm = np.sqrt(_dot(Q[j], Q[j]))
+        if nrm > 1e-12 * max(np.sqrt(_dot(C[j], C[j])), 1e-300):
             keep[j] = True
             R[j, j] = nrm
-            Q[:, j] = col / nrm
-    x = np.zeros(k)
+            for c in range(p):
+                Q[j, c] /= nrm
     for j in range(k - 1, -1, -1):
         if keep[j]:
-            acc = _dot(Q[:, j], b)
+            acc = _dot(Q[j], b)
             for i in range(j + 1, k):
                 acc -= R[j, i] * x[i]
             x[j] = acc / R[j, j]
-    return x
 
 
 @_jit
-def nnls(M, b, max_iter):
-    """Lawson-Hanson non-negative least squares: ``argmin ||M x - b||, x >= 0``.
+def _residual(C, x, b, out):
+    """``out = b - sum_i x_i C[i]``."""
+    for c in range(b.shape[0]):
+        out[c] = b[c]
+    for i in range(C.shape[0]):
+        for c in range(b.shape[0]):
+            out[c] -= x[i] * C[i, c]
+
+
+@_jit
+def nnls(C, b, max_iter):
+    """Lawson-Hanson non-negative least squares: ``argmin ||sum_i x_i C[i] - b||, x >= 0``.
 
     Parameters
     ----------
-    M : ndarray, shape (p, k)
+    C : ndarray, shape (k, p)
+        Rows are the columns of the usual ``M``.
     b : ndarray, shape (p,)
     max_iter : int
 
@@ -153,71 +168,79 @@ def nnls(M, b, max_iter):
     -------
     ndarray, shape (k,)
     """
-    k = M.shape[1]
+    k = C.shape[0]
     x = np.zeros(k)
+    sub = np.zeros(k)
+    res = np.empty(b.shape[0])
     passive = np.zeros(k, dtype=np.bool_)
-    grad = M.T @ (b - M @ x)
     it = 0
     while it < max_iter:
-        j = -1
-        best = 1e-13
+        _residual(C, x, b, res)
+        j, best = -1, 1e-13
         for i in range(k):
-            if not passive[i] and grad[i] > best:
-                best, j = grad[i], i
+            grad = _dot(C[i], res)
+            if not passive[i] and grad > best:
+                best, j = grad, i
         if j < 0:
             break
         passive[j] = True
         while it < max_iter:
             it += 1
-            idx = np.flatnonzero(passive)
-            sub = least_squares(M[:, idx], b)
-            if np.all(sub > 0.0):
-                x[:] = 0.0
-                x[idx] = sub
+            least_squares(C, passive, b, sub)
+            positive = True
+            for i in range(k):
+                positive = positive and (sub[i] > 0.0 or not passive[i])
+            if positive:
+                for i in range(k):
+                    x[i] = sub[i]
                 break
             alpha = 1.0
-            for a in range(idx.size):
-                if sub[a] <= 0.0:
-                    xi = x[idx[a]]
-                    alpha = min(alpha, xi / (xi - sub[a]))
-            for a in range(idx.size):
-                x[idx[a]] += alpha * (sub[a] - x[idx[a]])
-                if x[idx[a]] <= 1e-15:
-                    x[idx[a]] = 0.0
-                    passive[idx[a]] = False
-        grad = M.T @ (b - M @ x)
+            for i in range(k):
+                if passive[i] and sub[i] <= 0.0:
+                    alpha = min(alpha, x[i] / (x[i] - sub[i]))
+            for i in range(k):
+                if passive[i]:
+                    x[i] += alpha * (sub[i] - x[i])
+                    if x[i] <= 1e-15:
+                        x[i] = 0.0
+                        passive[i] = False
     return x
 
 
 @_jit
-def descent_direction(A):
-    """Return ``(z, stationary)`` with ``A z <= -1`` from the NNLS certificate (see module doc).
+def descent_direction(A, z):
+    """Fill ``z`` with a ``z`` of ``A z <= -1`` from the NNLS certificate (see module doc).
 
     Parameters
     ----------
     A : ndarray, shape (k, r)
         Rows ``N_f,i / u_b,i`` of the elements of ``s``.
+    z : ndarray, shape (r,)
+        Output.
 
     Returns
     -------
-    z : ndarray, shape (r,)
-    stationary : bool
-        True when no direction decreases every element of ``s`` (``h`` is minimal).
+    bool
+        ``stationary``: True when no direction decreases every element of ``s`` (``h`` is
+        minimal); ``z`` is then zero.
     """
     k, r = A.shape
-    M = np.empty((r + 1, k))
-    M[:r] = A.T
-    M[r] = 1.0
+    C = np.ones((k, r + 1))  # rows (A_i, 1): the columns of [A^T; 1^T]
+    for i in range(k):
+        for c in range(r):
+            C[i, c] = A[i, c]
     b = np.zeros(r + 1)
     b[r] = 1.0
-    lam = least_squares(M, b)  # at a vertex of the min-max problem the certificate is unique
+    lam = np.empty(k)
+    least_squares(C, np.ones(k, dtype=np.bool_), b, lam)  # unique certificate at a vertex
     if np.min(lam) < 0.0:
-        lam = nnls(M, b, 8 * (k + r) + 8)
-    rho = b - M @ lam
-    rho_t = rho[r]
-    if rho_t <= STATIONARY_TOL:
-        return np.zeros(r), True
-    return rho[:r] / rho_t, False
+        lam = nnls(C, b, 8 * (k + r) + 8)
+    rho = np.empty(r + 1)
+    _residual(C, lam, b, rho)
+    stationary = rho[r] <= STATIONARY_TOL
+    for c in range(r):
+        z[c] = 0.0 if stationary else rho[c] / rho[r]
+    return stationary
 
 
 @_jit
@@ -249,7 +272,8 @@ def equal_rate_direction(A, Q, y, rem, z):
     p = 0
     consistent = True
     for i in range(k):
-        rem[:] = A[i]
+        for c_ in range(r):
+            rem[c_] = A[i, c_]
         for _ in range(2):
             for j in range(p):
                 c = _dot(rem, Q[j])
@@ -269,7 +293,8 @@ def equal_rate_direction(A, Q, y, rem, z):
             p += 1
         elif abs(1.0 + acc) > 10.0 * SET_TOL * size:
             consistent = False
-    z[:] = 0.0
+    for c_ in range(r):
+        z[c_] = 0.0
     for j in range(p):
         for c_ in range(r):
             z[c_] += y[j] * Q[j, c_]
@@ -301,13 +326,13 @@ def step_length(u, d, lo, hi, h):
 
 
 @_jit
-def _matvec(M, x, out, alpha):
-    """``out += alpha * M @ x`` with plain loops (faster than BLAS at these sizes)."""
+def _matvec(M, x, out, alpha, beta):
+    """``out = beta * out + alpha * M @ x`` with plain loops (faster than BLAS at these sizes)."""
     for i in range(M.shape[0]):
         acc = 0.0
         for j in range(M.shape[1]):
             acc += M[i, j] * x[j]
-        out[i] += alpha * acc
+        out[i] = alpha * acc + (beta * out[i] if beta != 0.0 else 0.0)
 
 
 def workspace_size(n: int, m: int) -> int:
@@ -367,12 +392,9 @@ def search(u, N, lo, hi, literal, max_steps, work):
         if not equal_rate_direction(A[:k], Q, y, rem, z):
             if literal:
                 return (SCALED if k > r else SINGULAR), steps, h
-            zd, stationary = descent_direction(A[:k])
-            if stationary:
+            if descent_direction(A[:k], z):
                 return SCALED, steps, h
-            z[:] = zd
-        d[:] = 0.0
-        _matvec(N, z, d, 1.0)
+        _matvec(N, z, d, 1.0, 0.0)
         t_last = h - 1.0
         t = step_length(u, d, lo, hi, h)
         if t_last <= t:
@@ -429,11 +451,11 @@ def pan_kernel(v, Bf, P, N, lo, hi, literal, max_steps, u, achieved, work):
     for i in range(n):
         finite = finite and np.isfinite(v[i])
     if finite:
-        vs[:] = v
-        _matvec(Bf, origin, vs, -1.0)
-        _matvec(P, vs, u, 1.0)
-        res[:] = 0.0
-        _matvec(Bf, u, res, 1.0)
+        for i in range(n):
+            vs[i] = v[i]
+        _matvec(Bf, origin, vs, -1.0, 1.0)
+        _matvec(P, vs, u, 1.0, 0.0)
+        _matvec(Bf, u, res, 1.0, 0.0)
         err, size = 0.0, 0.0
         for i in range(n):
             err = max(err, abs(res[i] - vs[i]))
@@ -449,6 +471,5 @@ def pan_kernel(v, Bf, P, N, lo, hi, literal, max_steps, u, achieved, work):
             u[q] += origin[q]
     for q in range(m):
         u[q] = min(max(u[q], lo[q]), hi[q]) if np.isfinite(u[q]) else min(max(0.0, lo[q]), hi[q])
-    achieved[:] = 0.0
-    _matvec(Bf, u, achieved, 1.0)
+    _matvec(Bf, u, achieved, 1.0, 0.0)
     return code, steps
