@@ -5,8 +5,10 @@
 Each worker count gets a fresh LocalCluster (one thread per worker process), warmed up by one run
 on every worker (imports, compilation, FMU unpacking), then the same campaign, written to its own
 temporary ``summary.csv`` as in ``pan-fmu campaign``. The table gives the wall time of the
-campaign, runs per second, the median and p99 of the per-run times measured on the workers, and
-the speed-up over one worker. Goal: at least 1.7 with two workers on two cores.
+campaign, runs per second, the median and p99 of the per-run times measured on the workers, the
+share of the wall time the workers spent in runs (below 100 %: scheduling overhead; per-run times
+that grow with the workers: the cores are shared with something else), and the speed-up over one
+worker. Goal: at least 1.7 with two workers on two cores.
 """
 
 from __future__ import annotations
@@ -42,7 +44,8 @@ def measure(config, workers: int) -> dict[str, float]:
         per_run = np.array([float(r["wall_s"]) for r in store.rows()])
     return {"workers": workers, "runs": len(specs), "failed": failed, "wall": wall,
             "rate": len(specs) / wall, "median": float(np.median(per_run)),
-            "p99": float(np.quantile(per_run, 0.99))}
+            "p99": float(np.quantile(per_run, 0.99)),
+            "busy": float(per_run.sum()) / (wall * workers)}
 
 
 def main() -> None:
@@ -60,11 +63,11 @@ def main() -> None:
     print(f"campaign benchmark: {args.scenario}, runner {args.runner}, {rows[0]['runs']} runs of "
           f"{args.stop_time:g} s, allocators {args.allocators}")
     print("| workers | runs | failed | wall [s] | runs/s | per run median [s] | p99 [s] | "
-          "speed-up |")
-    print("| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+          "workers busy | speed-up |")
+    print("| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
     for r in rows:
         print(f"| {r['workers']} | {r['runs']} | {r['failed']} | {r['wall']:.2f} | "
-              f"{r['rate']:.3f} | {r['median']:.3f} | {r['p99']:.3f} | "
+              f"{r['rate']:.3f} | {r['median']:.3f} | {r['p99']:.3f} | {r['busy']:.0%} | "
               f"{r['rate'] / rows[0]['rate']:.2f} |")
 
 
