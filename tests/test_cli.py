@@ -179,6 +179,7 @@ def test_compare_vessel_draws_figures_13_to_15(capsys, tmp_path, build_dir):
     assert "| direct |" in report and "| pan |" in report and "iae plant.eta[3]" in report
 
 
+@pytest.mark.slow
 def test_demo_runs_its_phases_into_out(capsys, tmp_path, build_dir):
     status, out, err = cli(capsys, "demo", "--out", tmp_path, "--phases", "vessel,scalar",
                            "--allocators", "pan", "--stop-time", "1", "--build-dir", build_dir)

@@ -23,6 +23,8 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = sorted((ROOT / "examples").glob("*.py"))
 STOP_TIME = "3"
+#: scripts that run many co-simulations even on a short stop time
+SLOW = {"compare_scalar.py"}
 
 
 def test_there_are_examples():
@@ -30,7 +32,10 @@ def test_there_are_examples():
     assert {"run_vessel.py", "compare_scalar.py", "allocator_fmu.py"} <= names
 
 
-@pytest.mark.parametrize("script", SCRIPTS, ids=[p.name for p in SCRIPTS])
+@pytest.mark.parametrize("script", [
+    pytest.param(p, id=p.name, marks=[pytest.mark.slow] if p.name in SLOW else [])
+    for p in SCRIPTS
+])
 def test_example_runs(script, tmp_path):
     argv = [sys.executable, str(script), "--stop-time", STOP_TIME]
     if '"--out"' in script.read_text(encoding="utf-8"):
