@@ -28,7 +28,7 @@ from scipy.optimize import linprog
 
 from pan_fmu.allocation import EXACT_RTOL, make_allocator
 from pan_fmu.allocation.direct import bodson_lp, min_linf_lp
-from pan_fmu.allocation.qp import Q_WEIGHT, R_WEIGHT
+from pan_fmu.allocation.qp import Q_WEIGHT, R_WEIGHT, qp44_matrices
 
 #: Table II of the paper, seconds per call (average of 4000 iterations)
 PAPER_TABLE_II = {"pan": 0.5804e-3, "qp": 10.4e-3, "direct": 11.1e-3}
@@ -120,12 +120,9 @@ def _timed(call: Callable, args: Iterator) -> tuple[list[float], list]:
 
 def _raw_daqp(p: Problem):
     """The DAQP call of (44) alone, with H and f built beforehand (weights as ``qp``)."""
-    scale = 1.0 / np.max(np.abs(p.B))
-    Bs = p.B * p.w * scale
-    H = Q_WEIGHT * (Bs.T @ Bs) + R_WEIGHT * np.eye(p.B.shape[1])
+    H, G = qp44_matrices(p.B * p.w, Q_WEIGHT, R_WEIGHT, 1.0 / np.max(np.abs(p.B)))
     A = np.zeros((0, p.B.shape[1]))
-    args = [(H, -Q_WEIGHT * (Bs.T @ (v * scale)), A, p.hi, p.lo) for v in p.demands]
-    return _timed(daqp.solve, iter(args))[0]
+    return _timed(daqp.solve, ((H, G @ v, A, p.hi, p.lo) for v in p.demands))[0]
 
 
 def _raw_highs(p: Problem):
@@ -227,20 +224,24 @@ def _line(label, times, pan, row, paper) -> str:
             f"| {paper_s} |")
 
 
-def compile_times() -> tuple[float, float]:
-    """Seconds of PAN's first call in a fresh process: compiling, then loading the cache."""
-    code = ("import time, numpy as np; t0 = time.perf_counter(); "
-            "from pan_fmu.allocation import make_allocator; "
-            "a = make_allocator('pan', np.ones((1, 3)), -1.0, 1.0); t1 = time.perf_counter(); "
-            "a.allocate([2.5]); print(time.perf_counter() - t1)")
+def compile_times() -> list[tuple[float, float]]:
+    """PAN's first call in a fresh process, (wall, CPU) seconds: compiling, then from the cache.
+
+    The numba cache goes to a temporary ``NUMBA_CACHE_DIR``, so the first process compiles.
+    """
+    code = ("import time, numpy as np; from pan_fmu.allocation import make_allocator; "
+            "a = make_allocator('pan', np.ones((1, 3)), -1.0, 1.0); "
+            "t, c = time.perf_counter(), time.process_time(); a.allocate([2.5]); "
+            "print(time.perf_counter() - t, time.process_time() - c)")
     out = []
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
         for _ in range(2):
             proc = subprocess.run([sys.executable, "-c", code], env=env, check=True,
                                   capture_output=True, text=True)
-            out.append(float(proc.stdout.split()[-1]))
-    return out[0], out[1]
+            wall, cpu = proc.stdout.split()[-2:]
+            out.append((float(wall), float(cpu)))
+    return out
 
 
 def machine() -> str:
@@ -267,12 +268,12 @@ def _version(dist: str) -> str:
 
 def configure_bench(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``pan-fmu bench``."""
-    parser.add_argument("--faults", type=int, default=40,
-                        help="random faults of the vessel problem set (default 40)")
-    parser.add_argument("--sizes", type=int, default=40,
-                        help="random problems of the random-size set (default 40)")
-    parser.add_argument("--demands", type=int, default=100,
-                        help="demands per fault / problem (default 100)")
+    parser.add_argument("--faults", type=int, default=30,
+                        help="random faults of the vessel problem set (default 30)")
+    parser.add_argument("--sizes", type=int, default=30,
+                        help="random problems of the random-size set (default 30)")
+    parser.add_argument("--demands", type=int, default=60,
+                        help="demands per fault / problem (default 60)")
     parser.add_argument("--repeat", type=int, default=3,
                         help="timed passes over the demands (default 3)")
     parser.add_argument("--seed", type=int, default=2016, help="random seed (default 2016)")
@@ -307,8 +308,11 @@ def run_bench(args: argparse.Namespace) -> int:
             f"{pan / np.median(rows[RAW[0]].times):.2f} (goal <= 1); direct (HiGHS) / PAN = "
             f"{np.median(rows['direct (HiGHS)'].times) / pan:.0f} (goal >= 50)")
     print("\n".join(summary))
+    paper = PAPER_TABLE_II
+    print(f"- Paper (Table II): direct / PAN = {paper['direct'] / paper['pan']:.1f}, "
+          f"optimisation-based / PAN = {paper['qp'] / paper['pan']:.1f}")
     if not args.no_compile_time:
-        compiled, cached = compile_times()
-        print(f"\nnumba: PAN's first call in a fresh process {compiled:.1f} s compiling, "
-              f"{cached:.2f} s loading the on-disk cache")
+        (wall, cpu), (wall_c, cpu_c) = compile_times()
+        print(f"\nnumba: PAN's first call in a fresh process {wall:.1f} s wall ({cpu:.1f} s CPU) "
+              f"compiling; {wall_c:.2f} s wall ({cpu_c:.2f} s CPU) with the on-disk cache")
     return 0

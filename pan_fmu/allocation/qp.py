@@ -83,11 +83,21 @@ def solve_qp44(
         b = np.concatenate([np.sqrt(q_weight) * scale * v, np.zeros(m)])
         res = lsq_linear(A, b, bounds=(lo, hi), method="bvls")
         return res.x, int(res.nit), res.status > 0
+    return solve_daqp(*qp44_matrices(Bf, q_weight, r_weight, scale), v, lo, hi)
+
+
+def qp44_matrices(Bf, q_weight: float, r_weight: float, scale: float):
+    """Return ``(H, G)`` of (44) as ``min 1/2 u' H u + (G v)' u`` (DAQP's form)."""
+    Bs = Bf * scale
     H = q_weight * (Bs.T @ Bs)
     H[np.diag_indices_from(H)] += r_weight
-    f = -q_weight * (Bs.T @ (v * scale))
-    A = np.zeros((0, Bf.shape[1]))
-    u, _, flag, info = daqp.solve(H, f, A, np.ascontiguousarray(hi), np.ascontiguousarray(lo))
+    return H, -q_weight * scale * Bs.T
+
+
+def solve_daqp(H, G, v, lo, hi) -> tuple[np.ndarray, int, bool]:
+    """Solve ``min 1/2 u' H u + (G v)' u`` over the box ``[lo, hi]`` with DAQP."""
+    A = np.zeros((0, H.shape[0]))
+    u, _, flag, info = daqp.solve(H, G @ v, A, np.ascontiguousarray(hi), np.ascontiguousarray(lo))
     return np.asarray(u), int(info["iterations"]), flag == 1
 
 
@@ -124,9 +134,11 @@ class QPAllocator(Allocator):
         super().__init__(B, umin, umax, **options)
         self.q_weight, self.r_weight = check_weights(q_weight, r_weight)
         self._scale = 1.0 / max(np.max(np.abs(self.B)), 1e-300)
+        self._matrices: tuple[Factorisation | None, tuple] = (None, ())
 
     def _solve(self, v, fac: Factorisation, lo, hi):
-        u, iterations, _ = solve_qp44(
-            fac.Bf, v, lo, hi, self.q_weight, self.r_weight, self._scale
-        )
+        if self._matrices[0] is not fac:  # H and G once per w, as PAN's factorisation
+            self._matrices = (fac, qp44_matrices(fac.Bf, self.q_weight, self.r_weight,
+                                                 self._scale))
+        u, iterations, _ = solve_daqp(*self._matrices[1], v, lo, hi)
         return u, exact_status(v, fac.Bf @ np.clip(u, lo, hi)), iterations
