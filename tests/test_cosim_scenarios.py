@@ -1,15 +1,12 @@
 """The scenarios' SSP archives under our master, against the in-process loop and libcosim.
 
 The FMUs are built from ``models/`` (``pan_fmu.build``) and packed as ``pan-fmu build`` does
-(``pan_fmu.cosim.scenario_systems``). Each co-simulation runs in a fresh process: the
-allocator FMUs built with the status front crash a process that instantiates them a second
-time (reported to the FMU owner), which must not take the test session down with it.
+(``pan_fmu.cosim.scenario_systems``); every co-simulation is run once per session and shared by
+the tests that need it.
 """
 
 from __future__ import annotations
 
-import multiprocessing
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -42,34 +39,28 @@ def archives(tmp_path_factory) -> dict[str, Path]:
 
 
 class Runs:
-    """Co-simulations of the archives, each in a fresh spawned process, computed once.
+    """Co-simulations of the archives, each computed once.
 
-    ``runs[engine, algorithm, scenario]`` with ``engine`` "ours" (our master) or "libcosim"
-    (on the same archive, Jacobi only); ``stop`` gives :data:`STOP` or the full length.
+    ``runs[engine, algorithm, scenario, full]`` with ``engine`` "ours" (our master) or
+    "libcosim" (on the same archive, Jacobi only), over :data:`STOP` or the full length.
     """
 
     def __init__(self, archives: dict[str, Path]):
-        context = multiprocessing.get_context("spawn")
-        self.pool = ProcessPoolExecutor(2, mp_context=context, max_tasks_per_child=1)
-        self.archives, self.futures = archives, {}
+        self.archives, self.results = archives, {}
 
-    def __getitem__(self, key: tuple[str, str, str, bool]):
-        if key not in self.futures:
+    def __getitem__(self, key: tuple[str, str, str, bool]) -> np.ndarray:
+        if key not in self.results:
             engine, algorithm, scenario, full = key
             ssp = self.archives[f"{algorithm}/{scenario}"]
             stop = None if full else STOP[scenario]
-            if engine == "ours":
-                self.futures[key] = self.pool.submit(simulate, ssp, stop, algorithm=algorithm)
-            else:
-                self.futures[key] = self.pool.submit(simulate_libcosim, ssp, stop)
-        return self.futures[key].result()
+            self.results[key] = (simulate(ssp, stop, algorithm=algorithm) if engine == "ours"
+                                 else simulate_libcosim(ssp, stop))
+        return self.results[key]
 
 
 @pytest.fixture(scope="session")
-def runs(archives):
-    runs = Runs(archives)
-    yield runs
-    runs.pool.shutdown(cancel_futures=True)
+def runs(archives) -> Runs:
+    return Runs(archives)
 
 
 def assert_same(ours: np.ndarray, reference: np.ndarray, tolerance: float = TOLERANCE) -> None:
