@@ -494,13 +494,14 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel",
                         help="the master's ordering: gauss-seidel (the paper's loop, default) "
                              "or jacobi (libcosim's, one step of delay per link)")
+    _add_output_options(parser)
+
+
+def _add_output_options(parser: argparse.ArgumentParser) -> None:
+    """Where the scenario archives are and how the figures are saved."""
     parser.add_argument("--build-dir", type=Path, default=BUILD_DIR, metavar="DIR",
                         help="where `pan-fmu build` put scalar.ssp and vessel.ssp "
                              "(default build)")
-    _add_dpi(parser)
-
-
-def _add_dpi(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dpi", type=_number(int, 20, False), default=110,
                         help="resolution of the PNG figures (default 110)")
 
@@ -525,20 +526,25 @@ def configure_compare(parser: argparse.ArgumentParser) -> None:
         "figures side by side (scalar: Figures 8-11, without and with the excitation; vessel: "
         "Figures 13-15), the CSV of every run and one table of metrics to --out.")
     _add_common(parser)
-    parser.add_argument("--allocators", type=_allocator_list, default=ALLOCATORS,
+    parser.add_argument("--allocators", type=_subset(ALLOCATORS), default=ALLOCATORS,
                         metavar="LIST", help="comma-separated subset of "
                                              f"{','.join(ALLOCATORS)} (default all)")
     parser.add_argument("--out", type=Path, metavar="DIR",
                         help="output folder (default out/<scenario>)")
 
 
-def _allocator_list(text: str) -> tuple[str, ...]:
-    names = tuple(dict.fromkeys(n.strip() for n in text.split(",") if n.strip()))
-    unknown = [n for n in names if n not in ALLOCATORS]
-    if unknown or not names:
-        raise argparse.ArgumentTypeError(
-            f"{text!r}: choose from {', '.join(ALLOCATORS)}, comma-separated")
-    return names
+def _subset(choices: Sequence[str]) -> Callable[[str], tuple[str, ...]]:
+    """An argparse type: a comma-separated, non-empty subset of ``choices``, in given order."""
+
+    def parse(text: str) -> tuple[str, ...]:
+        names = tuple(dict.fromkeys(n.strip() for n in text.split(",") if n.strip()))
+        if not names or any(n not in choices for n in names):
+            raise argparse.ArgumentTypeError(
+                f"{text!r}: choose from {', '.join(choices)}, comma-separated")
+        return names
+
+    parse.__name__ = "list"
+    return parse
 
 
 def _options(args: argparse.Namespace) -> dict[str, object]:
@@ -623,14 +629,6 @@ class _Tee(io.TextIOBase):
             stream.flush()
 
 
-def _phase_list(text: str) -> tuple[str, ...]:
-    names = tuple(dict.fromkeys(n.strip() for n in text.split(",") if n.strip()))
-    if not names or any(n not in DEMO_PHASES for n in names):
-        raise argparse.ArgumentTypeError(
-            f"{text!r}: choose from {', '.join(DEMO_PHASES)}, comma-separated")
-    return names
-
-
 def configure_demo(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``pan-fmu demo``."""
     parser.description = (
@@ -639,18 +637,15 @@ def configure_demo(parser: argparse.ArgumentParser) -> None:
         "metrics), print the paper's Table II for this implementation; all of it under --out.")
     parser.add_argument("--out", type=Path, default=Path("out"), metavar="DIR",
                         help="output folder (default out)")
-    parser.add_argument("--phases", type=_phase_list, default=tuple(DEMO_PHASES),
+    parser.add_argument("--phases", type=_subset(tuple(DEMO_PHASES)), default=tuple(DEMO_PHASES),
                         metavar="LIST", help="comma-separated subset of "
                                              f"{','.join(DEMO_PHASES)} (default all, in order)")
     parser.add_argument("--stop-time", type=_number(float, 0.0, True), metavar="T",
                         help="stop time of the comparisons (s); default each scenario's")
-    parser.add_argument("--allocators", type=_allocator_list, default=ALLOCATORS,
+    parser.add_argument("--allocators", type=_subset(ALLOCATORS), default=ALLOCATORS,
                         metavar="LIST", help="allocators of the comparisons, comma-separated "
                                              "(default all)")
-    parser.add_argument("--build-dir", type=Path, default=BUILD_DIR, metavar="DIR",
-                        help="where the comparisons find scalar.ssp and vessel.ssp (default "
-                             "build, where the build phase puts them)")
-    _add_dpi(parser)
+    _add_output_options(parser)
 
 
 def run_demo(args: argparse.Namespace) -> int:
