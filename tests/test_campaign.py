@@ -7,6 +7,7 @@ The Dask cases (a real LocalCluster of two worker processes, a campaign killed a
 from __future__ import annotations
 
 import csv
+import threading
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -190,6 +191,15 @@ def test_a_run_past_its_timeout_is_interrupted_and_cleans_up():
     assert row["status"] == "timeout" and "0.5 s" in row["error"]
     assert log == ["cleaned"]
     time.sleep(0.6)  # the disarmed watchdog must not fire into the test afterwards
+
+
+def test_a_run_in_a_worker_thread_is_interrupted_too():
+    """Dask runs tasks in worker threads: the timeout reaches the run's own thread only."""
+    rows: list[dict] = []
+    worker = threading.Thread(target=lambda: rows.append(execute(SPEC, _spin)))
+    worker.start()
+    worker.join(10.0)
+    assert not worker.is_alive() and rows[0]["status"] == "timeout"
 
 
 def test_an_ok_run_keeps_its_metrics():
