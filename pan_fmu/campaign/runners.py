@@ -19,6 +19,7 @@ import atexit
 import hashlib
 import shutil
 import tempfile
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -27,39 +28,47 @@ import numpy as np
 
 from pan_fmu.campaign.config import CampaignConfig
 from pan_fmu.campaign.report import Headline
-from pan_fmu.campaign.sampling import RunSpec
+from pan_fmu.campaign.sampling import Fault, RunSpec
 from pan_fmu.faults import FaultEvent, FaultSchedule
 
 #: per worker process: sha256 of an .ssp archive -> its unpacked System
 _SYSTEMS: dict[str, Any] = {}
 
 
-def fault_schedule(spec: RunSpec, m: int) -> FaultSchedule:
-    """The :class:`~pan_fmu.faults.FaultSchedule` of the run's faults (1-based -> 0-based).
+def fault_schedule(faults: Sequence[Fault], m: int) -> FaultSchedule:
+    """The :class:`~pan_fmu.faults.FaultSchedule` of campaign faults (1-based -> 0-based).
 
     A loss sets the effectiveness w_j of (6); a stuck actuator keeps w_j = 1 and applies its
-    stuck value whatever it is commanded.
+    stuck value whatever it is commanded. With :meth:`Fault.from_token
+    <pan_fmu.campaign.sampling.Fault.from_token>` this turns the ``faults`` column of
+    ``summary.csv`` (or ``pan-fmu run --fault`` tokens) back into the run's schedule.
 
     Examples
     --------
-    >>> from pan_fmu.campaign.sampling import Fault
-    >>> spec = RunSpec("0-pan", 0, "pan", "scalar", 10.0, 60.0, "jacobi", True, None,
-    ...                (Fault(3, 4.0, "loss", 0.0), Fault(1, 6.0, "stuck", 2.5)), 0, ())
-    >>> s = fault_schedule(spec, 3)
+    >>> s = fault_schedule([Fault.from_token("3:loss:0@4"), Fault.from_token("1:stuck:2.5@6")], 3)
     >>> s.effectiveness(5.0).tolist(), s.applied(7.0, np.ones(3)).tolist()
     ([1.0, 1.0, 0.0], [2.5, 1.0, 0.0])
     """
     events = [FaultEvent(f.time, f.actuator - 1, f.value, None) if f.kind == "loss"
-              else FaultEvent(f.time, f.actuator - 1, 1.0, f.value) for f in spec.faults]
+              else FaultEvent(f.time, f.actuator - 1, 1.0, f.value) for f in faults]
     return FaultSchedule.from_events(m, events)
 
 
-def _reference_changes(spec: RunSpec) -> dict[str, Any]:
-    """Scenario fields for the run's reference overrides (keys of ``REFERENCE_KEYS``)."""
-    ref = dict(spec.reference)
+def reference_changes(scenario: str, reference: Sequence[tuple[str, float]]) -> dict[str, Any]:
+    """Scenario fields for reference overrides (keys of
+    :data:`~pan_fmu.campaign.config.REFERENCE_KEYS`; the ``reference`` column, ``key=value``).
+
+    Examples
+    --------
+    >>> reference_changes("scalar", [("amplitude", 1.5)])
+    {'reference_amplitude': 1.5}
+    >>> reference_changes("vessel", [("x", 1.0)])["reference"].points.tolist()[1:]
+    [[1.0, 0.0, 0.0], [1.0, 2.0, 3.141592653589793]]
+    """
+    ref = dict(reference)
     if not ref:
         return {}
-    if spec.scenario == "scalar":
+    if scenario == "scalar":
         names = {"amplitude": "reference_amplitude", "period": "reference_period"}
         return {names[k]: v for k, v in ref.items()}
     from pan_fmu.positioning import Reference, paper_reference
@@ -85,10 +94,10 @@ def scenario_of(spec: RunSpec) -> Any:
 
     base = SCENARIOS[spec.scenario]()
     changes: dict[str, Any] = {
-        "faults": fault_schedule(spec, base.B_matrix.shape[1]),
+        "faults": fault_schedule(spec.faults, base.B_matrix.shape[1]),
         "stop_time": spec.stop_time,
         "adaptive": spec.adaptive,
-        **_reference_changes(spec),
+        **reference_changes(spec.scenario, spec.reference),
     }
     if spec.excitation is not None:
         changes["excitation"] = spec.excitation
