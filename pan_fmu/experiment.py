@@ -46,11 +46,14 @@ from fmpy.util import write_csv
 from tqdm import tqdm
 
 from pan_fmu import figures
+from pan_fmu.allocation import ALLOCATORS as _STRATEGIES
+from pan_fmu.loop import ALGORITHMS
 from pan_fmu.report import write_report
-from pan_fmu.scenarios import SCENARIOS
+from pan_fmu.scenarios import SCENARIOS, ScalarScenario, VesselScenario
 
-ALLOCATORS = ("pan", "pinv", "rpi", "direct", "qp")
-ALGORITHMS = ("gauss-seidel", "jacobi")
+#: the allocation methods, in the order of the figures' columns
+ALLOCATORS = tuple(_STRATEGIES)
+#: default folder of ``pan-fmu build``'s FMUs and scenario archives
 BUILD_DIR = Path("build")
 
 
@@ -65,8 +68,8 @@ class RunSettings:
     allocator : {"pan", "pinv", "rpi", "direct", "qp"}
         The allocation method of the allocator FMU.
     adaptive : bool, optional
-        RLS estimation of the effectiveness on (default) or off (the allocator then assumes
-        W = I throughout).
+        RLS estimation of the effectiveness on (default) or off (the estimate then stays at its
+        start value, W = I).
     excitation : float, optional
         Amplitude of the null-space excitation; default the scenario's; 0 turns it off.
     seed : int, optional
@@ -100,7 +103,7 @@ class RunSettings:
             raise ValueError(f"stop_time must be a finite number > 0 (s), not {self.stop_time!r}")
 
     @property
-    def model(self):
+    def model(self) -> ScalarScenario | VesselScenario:
         """The library's scenario with these settings (reference, bounds, faults, metrics)."""
         base = SCENARIOS[self.scenario]()
         changes: dict[str, object] = {"adaptive": self.adaptive,
