@@ -359,20 +359,29 @@ class Allocator:
         """
         if not np.isfinite(v).all():
             return self._invalid(fac, lo, hi)
-        return self._guard(*self._solve(v, fac, lo, hi), fac, lo, hi)
+        return self._guard(*self._solve(v, fac, lo, hi), fac, lo, hi, v)
 
     @staticmethod
-    def _guard(u, status: str, iterations: int, fac: Factorisation, lo, hi):
-        """Clip ``u`` into the box (NaN -> the point nearest to zero); add ``achieved``."""
+    def _guard(u, status: str | None, iterations: int, fac: Factorisation, lo, hi, v):
+        """Clip ``u`` into the box (NaN -> the point nearest to zero); add ``achieved``.
+
+        A ``status`` of None is decided here from the residual: ``"exact"`` or ``"fallback"``.
+        """
         if not np.isfinite(u).all():
             u, status = np.clip(0.0, lo, hi), "fallback"
         u = np.minimum(np.maximum(u, lo), hi)
-        return u, fac.Bf @ u, status, int(iterations)
+        achieved = fac.Bf @ u
+        if status is None:
+            status = exact_status(v, achieved)
+        return u, achieved, status, int(iterations)
 
     def _solve(
         self, v: np.ndarray, fac: Factorisation, lo: np.ndarray, hi: np.ndarray
-    ) -> tuple[np.ndarray, str, int]:
-        """Return ``(u, status, iterations)`` for a finite demand ``v`` in the box ``[lo, hi]``."""
+    ) -> tuple[np.ndarray, str | None, int]:
+        """Return ``(u, status, iterations)`` for a finite demand ``v`` in the box ``[lo, hi]``.
+
+        ``status`` None: ``"exact"`` if ``u`` (clipped) achieves ``v``, else ``"fallback"``.
+        """
         raise NotImplementedError
 
     def __repr__(self) -> str:

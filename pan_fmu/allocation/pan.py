@@ -90,7 +90,7 @@ class PANAllocator(Allocator):
         status = _STATUS.get(code)
         if status is not None:
             return u, achieved, status, steps
-        return self._guard(*self._rescue(code, steps, v, fac, lo, hi), fac, lo, hi)
+        return self._guard(*self._rescue(code, steps, v, fac, lo, hi), fac, lo, hi, v)
 
     def _rescue(self, code: int, steps: int, v, fac: Factorisation, lo, hi):
         """The two ways out of the kernel: the exact LP after a stall, the fallback (44)."""

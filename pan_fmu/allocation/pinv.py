@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import numpy as np
-
-from .base import Allocator, Factorisation, exact_status
+from .base import Allocator, Factorisation
 
 
 class PinvAllocator(Allocator):
@@ -26,6 +24,4 @@ class PinvAllocator(Allocator):
 
     def _solve(self, v, fac: Factorisation, lo, hi):
         origin = self.origin(lo, hi)
-        u = origin + fac.pinv @ (v - fac.Bf @ origin)
-        u = np.clip(u, lo, hi)
-        return u, exact_status(v, fac.Bf @ u), 0
+        return origin + fac.pinv @ (v - fac.Bf @ origin), None, 0  # clipped by the base class

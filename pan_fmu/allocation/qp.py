@@ -20,7 +20,7 @@ try:
 except ImportError:  # pragma: no cover - the tests run the BVLS back-end explicitly
     daqp = None
 
-from .base import Allocator, Factorisation, exact_status
+from .base import Allocator, Factorisation
 
 #: the back-end :func:`solve_qp44` uses by default
 QP_BACKEND = "bvls" if daqp is None else "daqp"
@@ -141,4 +141,4 @@ class QPAllocator(Allocator):
             self._matrices = (fac, qp44_matrices(fac.Bf, self.q_weight, self.r_weight,
                                                  self._scale))
         u, iterations, _ = solve_daqp(*self._matrices[1], v, lo, hi)
-        return u, exact_status(v, fac.Bf @ np.clip(u, lo, hi)), iterations
+        return u, None, iterations

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Allocator, Factorisation, exact_status
+from .base import Allocator, Factorisation
 
 
 class RPIAllocator(Allocator):
@@ -55,5 +55,4 @@ class RPIAllocator(Allocator):
             Bfree = fac.Bf[:, free]
             rest = v - fac.Bf[:, ~free] @ u[~free] - Bfree @ origin[free]
             u[free] = origin[free] + np.linalg.pinv(Bfree, rcond=1e-10) @ rest
-        u = np.clip(u, lo, hi)
-        return u, exact_status(v, fac.Bf @ u), iterations
+        return u, None, iterations  # clipped by the base class
