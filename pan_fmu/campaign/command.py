@@ -89,8 +89,8 @@ def run_campaign(args: argparse.Namespace) -> int:
     -------
     int
         0 when every run is ok, 1 if some failed (they are in the summary with their error),
-        2 for a wrong argument or configuration, an output folder holding another campaign, or
-        unbuilt FMUs (one line on stderr); 130 when interrupted (Ctrl-C).
+        2 for a wrong argument or configuration, an output folder holding another campaign,
+        unbuilt FMUs or an unreachable scheduler (one line on stderr); 130 when interrupted.
     """
     from pan_fmu.campaign.driver import run
 
@@ -100,7 +100,7 @@ def run_campaign(args: argparse.Namespace) -> int:
             raise ValueError(f"--workers: must be >= 1, got {args.workers}")
         result = run(config, args.out, workers=args.workers, scheduler=args.scheduler,
                      progress=not args.no_progress)
-    except (ValueError, FileNotFoundError) as exc:
+    except (ValueError, OSError) as exc:  # OSError: unbuilt FMUs, unreachable scheduler
         print(f"pan-fmu campaign: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -12,7 +12,7 @@ The schema (every key but ``campaign.scenario`` is optional)::
     runs       = 200                        # fault cases; each is run with every allocator
     seed       = 1                          # seed of the draws: same seed, same campaign
     allocators = ["pan", "direct", "qp"]    # any of pan, pinv, rpi, direct, qp
-    stop_time  = 557.0                      # s; default: the scenario's own stop time
+    stop_time  = 557.0                      # s, rounded to whole steps; default: the scenario's
     timeout    = 600.0                      # s of wall time per run before it counts as failed
     algorithm  = "gauss-seidel"             # master algorithm: "jacobi" | "gauss-seidel"
     adaptive   = true                       # RLS estimation of the effectiveness on/off
@@ -47,10 +47,11 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-#: scenario -> (number of actuators, default stop time in s, actuator bound umax), SPEC.md 4
-SCENARIOS: dict[str, tuple[int, float, float]] = {
-    "scalar": (3, 500.0, 5.0),  # paper (46): |u_i| <= 5
-    "vessel": (6, 557.0, 1.0),  # *assumption* of SPEC.md 4.2: normalised thrust |u_i| <= 1
+#: scenario -> (actuators, default stop time in s, actuator bound umax, communication step in s),
+#: the values of :mod:`pan_fmu.scenarios` (a test keeps them equal), SPEC.md section 4
+SCENARIOS: dict[str, tuple[int, float, float, float]] = {
+    "scalar": (3, 500.0, 5.0, 0.1),  # paper (46): |u_i| <= 5
+    "vessel": (6, 557.0, 1.0, 0.2785),  # *assumption* of SPEC.md 4.2: |u_i| <= 1; Ts of (57)
 }
 ALLOCATORS = ("pan", "pinv", "rpi", "direct", "qp")
 ALGORITHMS = ("jacobi", "gauss-seidel")
@@ -262,10 +263,11 @@ def parse_config(data: dict[str, Any]) -> CampaignConfig:
     if "scenario" not in camp:
         raise _fail("campaign.scenario", "missing (scalar or vessel)")
     scenario = _choice("campaign.scenario", camp["scenario"], tuple(SCENARIOS))
-    m, default_stop, _ = SCENARIOS[scenario]
+    m, default_stop, _, step = SCENARIOS[scenario]
     stop_time = _number("campaign.stop_time", camp.get("stop_time", default_stop))
     if stop_time <= 0:
         raise _fail("campaign.stop_time", f"must be > 0, got {stop_time}")
+    stop_time = max(1, round(stop_time / step)) * step  # a whole number of steps
     timeout = _number("campaign.timeout", camp.get("timeout", 600.0))
     if timeout <= 0:
         raise _fail("campaign.timeout", f"must be > 0, got {timeout}")
