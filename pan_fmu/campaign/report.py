@@ -74,6 +74,41 @@ def distribution_table(rows: Sequence[dict[str, str]], headlines: Sequence[Headl
     return "\n".join(lines)
 
 
+def paired_table(rows: Sequence[dict[str, str]], headlines: Sequence[Headline]) -> str:
+    """Markdown table: per metric, in how many cases each allocator has the strictly lowest
+    value, over the cases where every allocator's run is ok (ties count for none).
+
+    Examples
+    --------
+    >>> rows = [{"case": "0", "allocator": "pan", "status": "ok", "iae": "1"},
+    ...         {"case": "0", "allocator": "qp", "status": "ok", "iae": "2"},
+    ...         {"case": "1", "allocator": "pan", "status": "ok", "iae": "3"},
+    ...         {"case": "1", "allocator": "qp", "status": "ok", "iae": "3"}]
+    >>> print(paired_table(rows, [Headline("iae", "IAE", "s")]))
+    | lowest in (of 2 cases) | pan | qp |
+    | --- | ---: | ---: |
+    | IAE | 1 | 0 |
+    """
+    allocs = allocators_of(rows)
+    cases: dict[str, dict[str, dict[str, str]]] = {}
+    for r in rows:
+        cases.setdefault(r["case"], {})[r["allocator"]] = r
+    complete = [c for c in cases.values()
+                if len(c) == len(allocs) and all(r["status"] == "ok" for r in c.values())]
+    lines = [f"| lowest in (of {len(complete)} cases) | " + " | ".join(allocs) + " |",
+             "| --- |" + " ---: |" * len(allocs)]
+    for h in headlines:
+        wins = dict.fromkeys(allocs, 0)
+        for case in complete:
+            values = {a: float(case[a][h.column]) for a in allocs}
+            best = min(values.values())
+            leaders = [a for a, v in values.items() if v == best]
+            if len(leaders) == 1:
+                wins[leaders[0]] += 1
+        lines.append(f"| {h.label} | " + " | ".join(str(wins[a]) for a in allocs) + " |")
+    return "\n".join(lines)
+
+
 def reproduce_command(row: dict[str, str], stop_time: float, algorithm: str, adaptive: bool,
                       excitation: float | None) -> str:
     """The ``pan-fmu run`` command line that repeats one run of the campaign.
@@ -170,7 +205,9 @@ def write_report(rows: Sequence[dict[str, str]], headlines: Sequence[Headline], 
              f"{len(rows)} runs, {len(rows) - len(failed)} ok, {len(failed)} failed. Each cell: "
              "median / p90 / max over the ok runs of that allocator; a time of `inf` is a "
              "fault never recovered from (never identified) before the end of its window.", "",
-             distribution_table(rows, headlines), "", f"![distributions]({FIGURE})", "",
+             distribution_table(rows, headlines), "",
+             "Paired by case (every allocator ran the same faults, seed and reference):", "",
+             paired_table(rows, headlines), "", f"![distributions]({FIGURE})", "",
              "## Worst cases", ""]
     for h in headlines:
         parts.append(f"### {h.label}")
