@@ -17,7 +17,13 @@ import pytest
 
 from pan_fmu.campaign import command
 from pan_fmu.campaign.config import SCENARIOS, default_config, load_config, parse_config
-from pan_fmu.campaign.report import Headline, distribution_table, reproduce_command, worst_cases
+from pan_fmu.campaign.report import (
+    Headline,
+    distribution_table,
+    paired_table,
+    reproduce_command,
+    worst_cases,
+)
 from pan_fmu.campaign.runners import make_runner
 from pan_fmu.campaign.sampling import Fault, draw_case, draw_runs
 from pan_fmu.campaign.store import SummaryStore
@@ -239,6 +245,12 @@ def test_distribution_table_counts_and_quantiles():
     assert table[0] == "| metric | pan | pinv |"
     assert table[2:] == ["| runs | 6 | 6 |", "| failed | 1 | 1 |",
                          "| IAE [m s] | 2 / 5 / 5 | 4 / 10 / 10 |"]
+
+
+def test_paired_table_counts_strict_wins_over_complete_cases():
+    table = paired_table(ROWS, [Headline("iae", "IAE", "m s")]).splitlines()
+    assert table[0] == "| lowest in (of 5 cases) | pan | pinv |"  # case 3 failed
+    assert table[2] == "| IAE | 4 | 0 |"  # case 0 is a tie (0 and 0)
 
 
 def test_an_infinite_time_stays_infinite_in_the_table():
