@@ -112,6 +112,23 @@ def test_missing_build_says_how_to_build(capsys, tmp_path):
     assert "pan-fmu build" in err and "Traceback" not in err
 
 
+def test_failing_fmu_is_one_line_and_status_1(capsys, tmp_path, build_dir):
+    from pan_fmu.cosim import read_ssp, simulate
+    from pan_fmu.cosim.archive import unpacked
+    from pan_fmu.experiment import _guarded, _with_parameters
+
+    def work():  # the scalar system with a forgetting factor the allocator FMU refuses
+        ssp = build_dir / "scalar.ssp"
+        with unpacked(ssp, prefix="pan_fmu_test_") as folder:
+            system = _with_parameters(read_ssp(ssp, folder), {"allocator": {"rls_forgetting": 2.0}})
+            return simulate(system, stop_time=1.0)
+
+    assert _guarded("run", work, tmp_path / "result.csv") == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("pan-fmu run: error: FMU 'allocator'")
+    assert "rls_forgetting" in err
+
+
 def test_run_scalar_writes_csv_report_figures(capsys, tmp_path, build_dir):
     status, out, _ = cli(capsys, "run", "scalar", "--stop-time", "3", "--out", tmp_path,
                          "--build-dir", build_dir)
