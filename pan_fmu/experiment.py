@@ -35,6 +35,7 @@ import contextlib
 import dataclasses
 import io
 import math
+import signal
 import sys
 import threading
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -556,26 +557,53 @@ def _options(args: argparse.Namespace) -> dict[str, object]:
 
 
 def _fail(command: str, error: Exception, status: int) -> int:
-    print(f"pan-fmu {command}: error: {error}", file=sys.stderr)
+    message = " ".join(str(error).split())  # one line, whatever the FMU logged
+    print(f"pan-fmu {command}: error: {message}", file=sys.stderr)
     return status
+
+
+@contextlib.contextmanager
+def _noting_interrupts() -> Iterator[threading.Event]:
+    """Note Ctrl-C before it interrupts, while the block runs.
+
+    An interrupt that lands in an FMU's own Python code (PythonFMU runs the slave in this
+    interpreter) comes back as a failing FMI call, a CosimError; the note tells the two apart.
+    """
+    noted = threading.Event()
+
+    def note(signum, frame):
+        noted.set()
+        raise KeyboardInterrupt
+
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, note) if main else None
+    try:
+        yield noted
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, previous)
 
 
 def _guarded(command: str, work: Callable[[], Path], partial: Path | None = None) -> int:
     """Run ``work``; a bad value or a failing FMU ends in one line on stderr, not a traceback.
 
     Exit status 2 for a wrong value, 1 for a missing build or a failing FMU (whose rows
-    recorded until the failure are written to ``partial``).
+    recorded until the failure are written to ``partial``); Ctrl-C raises KeyboardInterrupt
+    (``pan-fmu`` ends it with status 130), even when it lands inside an FMU.
     """
     from pan_fmu.cosim import CosimError
 
     try:
-        report = work()
+        with _noting_interrupts() as interrupted:
+            report = work()
     except CosimError as error:
         if partial is not None and len(error.result):
             partial.parent.mkdir(parents=True, exist_ok=True)
             write_csv(partial, error.result)
             print(f"pan-fmu {command}: rows recorded until the failure: {partial}",
                   file=sys.stderr)
+        if interrupted.is_set():
+            raise KeyboardInterrupt from error
         return _fail(command, error, 1)
     except FileNotFoundError as error:
         return _fail(command, error, 1)

@@ -9,6 +9,7 @@ not reach its FMU parameter would show.
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -103,6 +104,22 @@ def test_wrong_value_from_the_console_script_has_no_traceback():
     assert process.returncode == 2
     assert process.stderr.count("\n") == 1 and "Traceback" not in process.stderr
     assert "invalid choice: 'lp'" in process.stderr
+
+
+def test_ctrl_c_during_a_run_ends_in_one_line_and_status_130(tmp_path, build_dir):
+    process = subprocess.Popen([sys.executable, "-m", "pan_fmu.cli", "run", "scalar", "--out",
+                                tmp_path, "--build-dir", build_dir], stdout=subprocess.DEVNULL,
+                               stderr=subprocess.PIPE)
+    seen = b""
+    while b"runs |" not in seen:  # the progress bar: the co-simulation has started
+        chunk = process.stderr.read1(256)
+        assert chunk, f"the run ended before it was interrupted: {seen!r}"
+        seen += chunk
+    process.send_signal(signal.SIGINT)
+    rest = process.communicate(timeout=60)[1]
+    assert process.returncode == 130
+    assert (seen + rest).decode().replace("\r", "\n").splitlines()[-1] == "pan-fmu run: interrupted"
+    assert b"Traceback" not in seen + rest
 
 
 def test_missing_build_says_how_to_build(capsys, tmp_path):
