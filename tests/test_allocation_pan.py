@@ -169,3 +169,42 @@ def test_qp44_back_ends_agree():
         b, _, ok_b = solve_qp44(B, v, lo, hi, 1e12, 1.0, 1.0, backend="bvls")
         assert ok_a and ok_b
         np.testing.assert_allclose(a, b, atol=1e-8)
+
+
+COPY_SCRIPT = """
+import sys
+sys.path.insert(0, sys.argv[1])
+import numpy as np
+import pan_fmu
+from pan_fmu.allocation import _search, make_allocator
+assert pan_fmu.__file__.startswith(sys.argv[1])
+make_allocator("pan", np.ones((1, 3)), -1.0, 1.0).allocate([2.5])
+stats = _search.pan_kernel.stats
+print(sum(stats.cache_hits.values()), sum(stats.cache_misses.values()))
+"""
+
+
+@pytest.mark.skipif(not _search.COMPILED, reason="the kernel runs uncompiled here")
+def test_a_copy_of_the_package_with_the_cache_files_loads_the_compiled_kernel(tmp_path):
+    """What an FMU's resources need so that the kernel is not compiled again in the FMU."""
+    import shutil
+    from pathlib import Path
+
+    import pan_fmu
+    from pan_fmu.allocation import kernel_cache_files
+
+    files = kernel_cache_files()
+    assert files and all(f.exists() for f in files)
+    source = Path(pan_fmu.__file__).parent
+    for path in source.rglob("*.py"):
+        target = tmp_path / "pan_fmu" / path.relative_to(source)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_bytes(path.read_bytes())  # a new mtime, as when an FMU is unpacked
+    cache = tmp_path / "pan_fmu" / "allocation" / "__pycache__"
+    cache.mkdir()
+    for f in files:
+        shutil.copyfile(f, cache / f.name)
+    proc = subprocess.run([sys.executable, "-c", COPY_SCRIPT, str(tmp_path)], cwd=tmp_path,
+                          capture_output=True, text=True, check=True)
+    hits, misses = map(int, proc.stdout.split())
+    assert (hits, misses) == (1, 0)

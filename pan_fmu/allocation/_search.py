@@ -33,8 +33,12 @@ demand (tested against an LP oracle); the literal variant stays selectable.
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 import numpy as np
+
+#: the compiled functions (numba dispatchers), for :func:`kernel_cache_files`
+_JITTED: list = []
 
 try:
     if os.environ.get("PAN_FMU_JIT", "1") == "0":
@@ -42,7 +46,9 @@ try:
     from numba import njit as _njit
 
     def _jit(func):
-        return _njit(cache=True, nogil=True)(func)
+        dispatcher = _njit(cache=True, nogil=True)(func)
+        _JITTED.append(dispatcher)
+        return dispatcher
 
     COMPILED = True
 except ImportError:
@@ -473,3 +479,29 @@ def pan_kernel(v, Bf, P, N, lo, hi, literal, max_steps, u, achieved, work):
         u[q] = min(max(u[q], lo[q]), hi[q]) if np.isfinite(u[q]) else min(max(0.0, lo[q]), hi[q])
     _matvec(Bf, u, achieved, 1.0, 0.0)
     return code, steps
+
+
+def kernel_cache_files() -> list[Path]:
+    """Compile the kernel (one warm-up call) and return its numba cache files.
+
+    numba checks a cached kernel against its source by content hash, so a copy of this package
+    (an FMU's ``resources/pan_fmu``) that carries these files in ``allocation/__pycache__/``
+    loads the compiled kernel in a fraction of a second instead of compiling it. Empty when the
+    kernel runs uncompiled or numba caches elsewhere (``NUMBA_CACHE_DIR``).
+
+    Returns
+    -------
+    list of pathlib.Path
+    """
+    if not COMPILED:
+        return []
+    m = 3
+    N = np.ascontiguousarray(np.linalg.svd(np.ones((1, m)))[2][1:].T)
+    pan_kernel(np.array([2.5]), np.ones((1, m)), np.full((m, 1), 1.0 / m), N, -np.ones(m),
+               np.ones(m), False, 20, np.empty(m), np.empty(1), np.empty(workspace_size(1, m)))
+    cache = Path(__file__).parent / "__pycache__"
+    files = []
+    for dispatcher in _JITTED:
+        code = dispatcher.py_func.__code__
+        files += sorted(cache.glob(f"_search.{code.co_name}-{code.co_firstlineno}.*"))
+    return files

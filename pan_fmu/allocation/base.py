@@ -156,7 +156,7 @@ def check_problem(B, umin, umax) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     ValueError
         Naming the offending argument.
     """
-    B = np.array(B, dtype=float)
+    B = np.array(B, dtype=float, order="C")
     if B.ndim != 2 or B.shape[0] < 1 or B.shape[1] < 1:
         raise ValueError(f"B must be a 2-D array of shape (n, m), got shape {B.shape}")
     if not np.all(np.isfinite(B)):
@@ -338,7 +338,7 @@ class Allocator:
 
     @staticmethod
     def _runtime_vector(value, size: int, name: str) -> np.ndarray:
-        arr = np.asarray(value, dtype=float)
+        arr = np.ascontiguousarray(value, dtype=float)
         if arr.shape != (size,):
             if arr.size != size:
                 raise ValueError(f"{name} must have shape ({size},), got {arr.shape}")
