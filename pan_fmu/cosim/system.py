@@ -154,6 +154,9 @@ def read_ssp(ssp: str | Path, folder: str | Path) -> System:
         raise ValueError(f"ssp {str(ssp)!r}: {error}") from error
     folder = Path(folder).resolve()
     elements = [e for e in ssd.system.elements if isinstance(e, SsdComponent)]
+    others = [e.name for e in ssd.system.elements if not isinstance(e, SsdComponent)]
+    if others:
+        raise ValueError(f"ssp {str(ssp)!r}: only FMU components are supported, not {others}")
     components = tuple(_component(e, folder, ssp) for e in elements)
     connectors = {(e.name, c.name) for e in elements for c in e.connectors}
     connections = tuple(_connection(c, connectors, ssp) for c in ssd.system.connections)
