@@ -189,6 +189,9 @@ def _connection(connection, connectors: set[tuple[str, str]], ssp: str | Path) -
         connection.endElement,
         connection.endConnector,
     )
+    if getattr(connection, "linearTransformation", None) is not None:
+        raise ValueError(f"ssp {str(ssp)!r}: connection '{result}' has a transformation, "
+                         "which is not supported")
     for end in ((result.start_component, result.start_variable),
                 (result.end_component, result.end_variable)):
         if end not in connectors:
