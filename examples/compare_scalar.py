@@ -11,6 +11,7 @@ import argparse
 from pathlib import Path
 
 from pan_fmu.experiment import (
+    BUILD_DIR,
     PAPER_FIGURES,
     comparison_runs,
     run_metrics,
@@ -22,7 +23,7 @@ from pan_fmu.report import metrics_table
 parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
 parser.add_argument("--stop-time", type=float, default=None, help="s (default 500)")
 parser.add_argument("--out", type=Path, default=Path("out/examples/compare_scalar"))
-parser.add_argument("--build-dir", type=Path, default=Path("build"), help="FMUs and SSPs")
+parser.add_argument("--build-dir", type=Path, default=BUILD_DIR, help="FMUs and SSPs")
 args = parser.parse_args()
 
 runs = comparison_runs("scalar", ("pan", "direct", "qp"), stop_time=args.stop_time)

@@ -9,14 +9,14 @@ paper's Figures 13-15 for this one run.
 import argparse
 from pathlib import Path
 
-from pan_fmu.experiment import RunSettings, run_metrics, simulate_run, write_figures
+from pan_fmu.experiment import BUILD_DIR, RunSettings, run_metrics, simulate_run, write_figures
 from pan_fmu.report import metrics_table
 
 parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
 parser.add_argument("--stop-time", type=float, default=None, help="s (default 557)")
 parser.add_argument("--seed", type=int, default=7, help="seed of the ocean current's noise")
 parser.add_argument("--out", type=Path, default=Path("out/examples/run_vessel"))
-parser.add_argument("--build-dir", type=Path, default=Path("build"), help="FMUs and SSPs")
+parser.add_argument("--build-dir", type=Path, default=BUILD_DIR, help="FMUs and SSPs")
 args = parser.parse_args()
 
 settings = RunSettings("vessel", "pan", seed=args.seed, stop_time=args.stop_time)

@@ -48,14 +48,15 @@ from tqdm import tqdm
 
 from pan_fmu import figures
 from pan_fmu.allocation import ALLOCATORS as _STRATEGIES
+from pan_fmu.build import ROOT
 from pan_fmu.loop import ALGORITHMS
 from pan_fmu.report import write_report
 from pan_fmu.scenarios import SCENARIOS, ScalarScenario, VesselScenario
 
 #: the allocation methods, in the order of the figures' columns
 ALLOCATORS = tuple(_STRATEGIES)
-#: default folder of ``pan-fmu build``'s FMUs and scenario archives
-BUILD_DIR = Path("build")
+#: default folder of ``pan-fmu build``'s FMUs and scenario archives (the project's build/)
+BUILD_DIR = ROOT / "build"
 
 
 @dataclass(frozen=True)
@@ -505,7 +506,7 @@ def _add_output_options(parser: argparse.ArgumentParser) -> None:
     """Where the scenario archives are and how the figures are saved."""
     parser.add_argument("--build-dir", type=Path, default=BUILD_DIR, metavar="DIR",
                         help="where `pan-fmu build` put scalar.ssp and vessel.ssp "
-                             "(default build)")
+                             f"(default {BUILD_DIR})")
     parser.add_argument("--dpi", type=_number(int, 20, False), default=110,
                         help="resolution of the PNG figures (default 110)")
 
