@@ -89,3 +89,15 @@ def test_allocators_pickle_with_their_state(name):
     a, b = alloc.allocate([6.0], w=[1.0, 0.5, 0.0]), clone.allocate([6.0], w=[1.0, 0.5, 0.0])
     np.testing.assert_array_equal(a.u, b.u)
     assert a.status == b.status
+
+
+def test_factor_cache_keeps_the_recently_used():
+    alloc = make_allocator("pan", SCALAR_B, -5.0, 5.0, cache_size=2)
+    w1, w2, w3 = np.array([1.0, 1, 1]), np.array([1.0, 0.5, 0]), np.array([0.2, 1, 1])
+    f1 = alloc.factorisation(w1)
+    alloc.factorisation(w2)
+    assert alloc.factorisation(w1) is f1  # a hit makes w1 the most recent
+    alloc.factorisation(w3)  # drops w2, not w1
+    assert alloc.factorisation(w1) is f1
+    with pytest.raises(ValueError, match="w"):
+        alloc.factorisation([1.0, np.nan, 1.0])

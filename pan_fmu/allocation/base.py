@@ -189,7 +189,8 @@ class Allocator:
     u0 : array_like, shape (m,), optional
         ``u_prev`` before the first call; default the point of the box nearest to zero.
     cache_size : int, optional
-        How many factorisations (one per distinct ``w``) are kept; default 8.
+        How many factorisations (one per distinct ``w``, least recently used dropped first)
+        are kept; default 8.
 
     Notes
     -----
@@ -281,13 +282,15 @@ class Allocator:
         """Return the factorisation for ``w`` (cached), or None if ``w`` is not finite."""
         key = w.tobytes()
         fac = self._cache.get(key)
-        if fac is None:
-            if not np.isfinite(w).all():
-                return None
-            fac = factorise(self.B * w)
-            self._cache[key] = fac
-            if len(self._cache) > self.cache_size:
-                self._cache.popitem(last=False)
+        if fac is not None:
+            self._cache.move_to_end(key)  # least recently used goes first
+            return fac
+        if not np.isfinite(w).all():
+            return None
+        fac = factorise(self.B * w)
+        self._cache[key] = fac
+        if len(self._cache) > self.cache_size:
+            self._cache.popitem(last=False)
         return fac
 
     # ----------------------------------------------------------------------------- the call
