@@ -21,12 +21,14 @@ import tempfile
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from importlib.metadata import PackageNotFoundError, version
 
 import daqp
 import numpy as np
 from scipy.optimize import linprog
 
 from pan_fmu.allocation import EXACT_RTOL, make_allocator
+from pan_fmu.allocation._search import COMPILED
 from pan_fmu.allocation.direct import bodson_lp, min_linf_lp
 from pan_fmu.allocation.qp import Q_WEIGHT, R_WEIGHT, qp44_matrices
 
@@ -252,18 +254,17 @@ def machine() -> str:
             cpu = next(line.split(":", 1)[1].strip() for line in f if "model name" in line)
     except (OSError, StopIteration):
         pass
-    import numba
-    import scipy
-
     return (f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}; "
-            f"Python {platform.python_version()}, NumPy {np.__version__}, SciPy {scipy.__version__}"
-            f" (HiGHS), DAQP {_version('daqp')}, numba {numba.__version__}")
+            f"Python {platform.python_version()}, NumPy {_version('numpy')}, SciPy "
+            f"{_version('scipy')} (HiGHS), DAQP {_version('daqp')}, numba {_version('numba')}"
+            f"{'' if COMPILED else ' (kernel uncompiled)'}")
 
 
 def _version(dist: str) -> str:
-    from importlib.metadata import version
-
-    return version(dist)
+    try:
+        return version(dist)
+    except PackageNotFoundError:
+        return "absent"
 
 
 def configure_bench(parser: argparse.ArgumentParser) -> None:
