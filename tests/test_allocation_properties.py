@@ -5,6 +5,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from pan_fmu.allocation import ALLOCATORS, EXACT_RTOL, STATUS_CODES, make_allocator
+from pan_fmu.allocation.base import box_origin
+from pan_fmu.allocation.direct import min_linf_lp
 
 
 @st.composite
@@ -80,3 +82,19 @@ def test_invalid_input_gives_safe_u(problem, bad, in_w):
         assert result.status == "invalid-input"
         np.testing.assert_array_equal(result.u, np.clip(0.0, lo, hi))
         assert np.isfinite(result.achieved).all()
+
+
+@settings(max_examples=80, deadline=None)
+@given(problems(), st.floats(0.05, 1.0))
+def test_pan_exact_whenever_the_lp_oracle_says_attainable(problem, fraction):
+    """Hypothesis' search for a counter-example to PAN's exactness (with the stall fix)."""
+    B, lo, hi, w, v = problem
+    Bf = B if w is None else B * w
+    _, t, _ = min_linf_lp(Bf, v, lo, hi)
+    if not np.isfinite(t) or t < 1e-6:
+        return
+    centre = Bf @ box_origin(lo, hi)  # t is measured about the box origin
+    v = centre + (v - centre) / t * fraction  # attainable by construction
+    r = make_allocator("pan", B, lo, hi).allocate(v, w)
+    assert r.status == "exact"
+    assert np.max(np.abs(r.achieved - v)) <= EXACT_RTOL * np.max(np.abs(v))
