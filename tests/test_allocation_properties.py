@@ -1,6 +1,7 @@
 """Properties of every allocator over random problems (hypothesis): bounds, finiteness, status."""
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -98,3 +99,25 @@ def test_pan_exact_whenever_the_lp_oracle_says_attainable(problem, fraction):
     r = make_allocator("pan", B, lo, hi).allocate(v, w)
     assert r.status == "exact"
     assert np.max(np.abs(r.achieved - v)) <= EXACT_RTOL * np.max(np.abs(v))
+
+
+@settings(max_examples=60, deadline=None)
+@given(problems(), st.floats(1.01, 5.0))
+def test_pan_scales_unattainable_demands_by_the_oracle_fraction(problem, factor):
+    """Beyond the attainable set, PAN achieves 1/factor of the demand, along it (43)."""
+    B, lo, hi, w, v = problem
+    Bf = B if w is None else B * w
+    _, t, _ = min_linf_lp(Bf, v, lo, hi)
+    pan = make_allocator("pan", B, lo, hi)
+    if not np.isfinite(t):  # outside the range of B diag(w): the QP (44)
+        assert pan.allocate(v, w).status == "fallback"
+        return
+    if t < 1e-6:
+        return
+    centre = Bf @ box_origin(lo, hi)
+    d = (v - centre) / t * factor  # the demand about the box origin, beyond reach
+    r = pan.allocate(centre + d, w)
+    assert r.status == "scaled"
+    fraction = (r.achieved - centre) @ d / (d @ d)
+    assert fraction == pytest.approx(1.0 / factor, abs=1e-6)
+    np.testing.assert_allclose(r.achieved - centre, fraction * d, atol=1e-8 * np.abs(d).max())
