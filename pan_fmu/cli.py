@@ -54,7 +54,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args._run(args) or 0)
     except KeyboardInterrupt:  # Ctrl-C: one line, the shell's status for SIGINT, no traceback
-        print(f"pan-fmu {args.command}: interrupted", file=sys.stderr)
+        # on a line of its own, whatever a progress bar left on the current one
+        print(f"\npan-fmu {args.command}: interrupted", file=sys.stderr)
         return 130
 
 
