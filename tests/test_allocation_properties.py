@@ -85,18 +85,27 @@ def test_invalid_input_gives_safe_u(problem, bad, in_w):
         assert np.isfinite(result.achieved).all()
 
 
+def at_multiple_of_the_limit(problem, multiple):
+    """Return ``(pan, w, Bf, centre, d, t)``: ``d`` is ``v - centre`` scaled to ``multiple``
+    times the attainable limit along it (``t``: the oracle's least normalised norm of ``v``,
+    about the box origin whose image is ``centre``); ``d`` is None when ``t`` is 0 or inf."""
+    B, lo, hi, w, v = problem
+    Bf = B if w is None else B * w
+    _, t, _ = min_linf_lp(Bf, v, lo, hi)
+    centre = Bf @ box_origin(lo, hi)
+    d = (v - centre) / t * multiple if np.isfinite(t) and t >= 1e-6 else None
+    return make_allocator("pan", B, lo, hi), w, Bf, centre, d, t
+
+
 @settings(max_examples=80, deadline=None)
 @given(problems(), st.floats(0.05, 1.0))
 def test_pan_exact_whenever_the_lp_oracle_says_attainable(problem, fraction):
     """Hypothesis' search for a counter-example to PAN's exactness (with the stall fix)."""
-    B, lo, hi, w, v = problem
-    Bf = B if w is None else B * w
-    _, t, _ = min_linf_lp(Bf, v, lo, hi)
-    if not np.isfinite(t) or t < 1e-6:
+    pan, w, _, centre, d, _ = at_multiple_of_the_limit(problem, fraction)
+    if d is None:
         return
-    centre = Bf @ box_origin(lo, hi)  # t is measured about the box origin
-    v = centre + (v - centre) / t * fraction  # attainable by construction
-    r = make_allocator("pan", B, lo, hi).allocate(v, w)
+    v = centre + d  # attainable by construction
+    r = pan.allocate(v, w)
     assert r.status == "exact"
     assert np.max(np.abs(r.achieved - v)) <= EXACT_RTOL * np.max(np.abs(v))
 
@@ -105,17 +114,12 @@ def test_pan_exact_whenever_the_lp_oracle_says_attainable(problem, fraction):
 @given(problems(), st.floats(1.01, 5.0))
 def test_pan_scales_unattainable_demands_by_the_oracle_fraction(problem, factor):
     """Beyond the attainable set, PAN achieves 1/factor of the demand, along it (43)."""
-    B, lo, hi, w, v = problem
-    Bf = B if w is None else B * w
-    _, t, _ = min_linf_lp(Bf, v, lo, hi)
-    pan = make_allocator("pan", B, lo, hi)
+    pan, w, _, centre, d, t = at_multiple_of_the_limit(problem, factor)
     if not np.isfinite(t):  # outside the range of B diag(w): the QP (44)
-        assert pan.allocate(v, w).status == "fallback"
+        assert pan.allocate(problem[4], w).status == "fallback"
         return
-    if t < 1e-6:
+    if d is None:
         return
-    centre = Bf @ box_origin(lo, hi)
-    d = (v - centre) / t * factor  # the demand about the box origin, beyond reach
     r = pan.allocate(centre + d, w)
     assert r.status == "scaled"
     fraction = (r.achieved - centre) @ d / (d @ d)
