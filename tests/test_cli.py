@@ -90,6 +90,8 @@ def test_run_help_lists_every_option(capsys):
     ["compare", "scalar", "--excitation", "0"],
     ["demo", "--phases", "build,paint"],
     ["run"],
+    ["paint"],
+    [],
 ])
 def test_wrong_value_is_one_line_and_status_2(capsys, argv):
     status, _, err = cli(capsys, *argv)
