@@ -38,6 +38,7 @@ import math
 import signal
 import sys
 import threading
+import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -289,13 +290,13 @@ def write_figures(results: Mapping[str, np.ndarray], settings: RunSettings, out:
 
 
 @contextlib.contextmanager
-def _heartbeat(bar: tqdm, every: float = 1.0) -> Iterator[None]:
-    """Refresh ``bar`` every ``every`` seconds while the block runs (its elapsed time ticks)."""
+def _every(seconds: float, action: Callable[[], object]) -> Iterator[None]:
+    """Call ``action`` every ``seconds`` from a helper thread while the block runs."""
     stop = threading.Event()
 
     def beat() -> None:
-        while not stop.wait(every):
-            bar.refresh()
+        while not stop.wait(seconds):
+            action()
 
     thread = threading.Thread(target=beat, daemon=True)
     thread.start()
@@ -330,7 +331,7 @@ def simulate_runs(runs: Mapping[str, RunSettings], build_dir: str | Path = BUILD
         Label -> result, in the order of ``runs``.
     """
     results: dict[str, np.ndarray] = {}
-    with _progress(len(runs), desc) as bar, _heartbeat(bar):
+    with _progress(len(runs), desc) as bar, _every(1.0, bar.refresh):  # elapsed time ticks
         for label, settings in runs.items():
             bar.set_postfix_str(label)
             results[label] = simulate_run(settings, build_dir)
@@ -644,6 +645,17 @@ DEMO_PHASES: dict[str, Callable[[Path, list[str]], list[str]]] = {
 }
 
 
+#: demo phases whose command shows no progress of its own: the demo says they still run
+_QUIET_PHASES = {"build", "bench"}
+
+
+def _still_running(label: str, seconds: float = 15.0):
+    """A context that prints ``label: still running (N s)`` on stderr every ``seconds``."""
+    start = time.monotonic()
+    return _every(seconds, lambda: print(
+        f"{label}: still running ({time.monotonic() - start:.0f} s)", file=sys.stderr))
+
+
 class _Tee(io.TextIOBase):
     """A text stream that writes to several streams."""
 
@@ -654,6 +666,7 @@ class _Tee(io.TextIOBase):
     def write(self, text: str) -> int:
         for stream in self.streams:
             stream.write(text)
+            stream.flush()  # a phase's output shows as it comes, even through a pipe
         return len(text)
 
     def flush(self) -> None:
@@ -693,8 +706,10 @@ def run_demo(args: argparse.Namespace) -> int:
     for number, phase in enumerate(args.phases, start=1):
         argv = DEMO_PHASES[phase](out, extra)
         print(f"[demo {number}/{len(args.phases)}] pan-fmu {' '.join(argv)}", file=sys.stderr)
+        ticker = (_still_running(f"[demo {number}/{len(args.phases)}] {phase}")
+                  if phase in _QUIET_PHASES else contextlib.nullcontext())
         with (out / f"{phase}.log").open("w", encoding="utf-8") as log, \
-                contextlib.redirect_stdout(_Tee(sys.stdout, log)):
+                contextlib.redirect_stdout(_Tee(sys.stdout, log)), ticker:
             status = main(argv)
         if status:
             print(f"pan-fmu demo: phase {phase!r} failed (exit status {status})",
