@@ -318,11 +318,7 @@ def test_cli_refuses_an_output_folder_of_another_campaign(tmp_path, capsys):
 @pytest.mark.parametrize("scenario", ["scalar", "vessel"])
 def test_cosim_run_reproduces_the_in_process_loop(scenario):
     """The run's faults (loss and stuck), seed, reference and allocator reach the FMUs: the
-    co-simulation of a drawn case gives the metrics of the library's loop on the same case.
-
-    The tolerance is the co-simulation's agreement with the loop (issue 5 holds it to 1e-9 on
-    the trajectories; here 1e-7 was measured on the vessel); a fault, seed or reference that did
-    not reach its FMU changes these metrics by far more."""
+    co-simulation of a drawn case gives the metrics of the library's loop on the same case."""
     data = {"campaign": {"scenario": scenario, "runs": 1, "seed": 5, "allocators": ["qp"],
                          "stop_time": 30.0 if scenario == "scalar" else 83.55},
             "faults": {"count": [2, 2], "time": [5.0, 20.0], "kinds": {"loss": 1, "stuck": 1}},
@@ -333,4 +329,4 @@ def test_cosim_run_reproduces_the_in_process_loop(scenario):
     loop = execute(spec, make_runner(replace(config, runner="loop")))
     assert cosim["status"] == loop["status"] == "ok", cosim["error"]
     for name in make_runner(config).metric_names:
-        assert cosim[name] == pytest.approx(loop[name], rel=1e-5, abs=1e-9), name
+        assert cosim[name] == pytest.approx(loop[name], rel=1e-9, abs=1e-12), name
