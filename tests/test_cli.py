@@ -108,6 +108,17 @@ def test_wrong_value_from_the_console_script_has_no_traceback():
     assert "invalid choice: 'lp'" in process.stderr
 
 
+def test_console_script_ends_with_the_commands_status(tmp_path, build_dir):
+    argv = [sys.executable, "-m", "pan_fmu.cli", "run", "scalar", "--stop-time", "1", "--out",
+            tmp_path, "--build-dir", build_dir]
+    process = subprocess.run(argv, capture_output=True, text=True, timeout=120)
+    assert process.returncode == 0, process.stderr[-2000:]
+    assert process.stdout.startswith("# scalar scenario, pan")  # everything flushed
+    missing = subprocess.run(argv[:-1] + [tmp_path / "none"], capture_output=True, text=True,
+                             timeout=120)
+    assert missing.returncode == 1 and "pan-fmu build" in missing.stderr
+
+
 def test_ctrl_c_during_a_run_ends_in_one_line_and_status_130(tmp_path, build_dir):
     process = subprocess.Popen([sys.executable, "-m", "pan_fmu.cli", "run", "scalar", "--out",
                                 tmp_path, "--build-dir", build_dir], stdout=subprocess.DEVNULL,
