@@ -10,12 +10,11 @@ command's heavy imports never slow another command down.
 from __future__ import annotations
 
 import argparse
-import atexit
 import importlib
-import logging
-import os
 import sys
 from pathlib import Path
+
+from pan_fmu import teardown
 
 DESCRIPTION = "Adaptive fault-tolerant control allocation (PAN + RLS) as FMI co-simulation FMUs."
 
@@ -50,27 +49,6 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
-#: the status the console script's process ends with (see :func:`_end_before_native_teardown`)
-_status: int | None = None
-
-
-def _end_before_native_teardown() -> None:
-    """End the process after Python's exit handlers, before the C++ static destructors.
-
-    PythonFMU's binary (``pythonfmu-export.so``, loaded by every FMU we run in this process)
-    holds STB_GNU_UNIQUE symbols, so ``dlclose`` never unloads it and its static destructors
-    run after the interpreter has finalised; now and then they corrupt the heap ("corrupted
-    double-linked list", SIGABRT, exit status 134) after all the work is done (PythonFMU
-    issues #213 and #228). Registered first, this handler runs last of Python's own; it flushes
-    what is buffered and ends the process with the command's status.
-    """
-    if _status is not None:
-        logging.shutdown()
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(_status)
-
-
 def _is_console_script() -> bool:
     """True when this process is ``pan-fmu`` or ``python -m pan_fmu.cli`` (not a test host)."""
     return Path(sys.argv[0]).name in ("pan-fmu", "cli.py")
@@ -78,19 +56,21 @@ def _is_console_script() -> bool:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``pan-fmu`` console script."""
-    global _status
-    if argv is None and _is_console_script():
-        atexit.register(_end_before_native_teardown)
+    console = argv is None and _is_console_script()
+    if console:
+        teardown.guard()  # PythonFMU's native teardown can abort after the work is done
     argv = sys.argv[1:] if argv is None else argv
     command = next((a for a in argv if not a.startswith("-")), None)
     args = build_parser(command).parse_args(argv)
     try:
-        _status = int(args._run(args) or 0)
+        status = int(args._run(args) or 0)
     except KeyboardInterrupt:  # Ctrl-C: one line, the shell's status for SIGINT, no traceback
         # on a line of its own, whatever a progress bar left on the current one
         print(f"\npan-fmu {args.command}: interrupted", file=sys.stderr)
-        _status = 130
-    return _status
+        status = 130
+    if console:
+        teardown.set_exit_status(status)
+    return status
 
 
 if __name__ == "__main__":

@@ -1,0 +1,20 @@
+"""Test-host set-up shared by every test module."""
+
+from __future__ import annotations
+
+import pytest
+
+from pan_fmu import teardown
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Arm the exit guard first, so that it runs after every other exit handler.
+
+    The tests load PythonFMU FMUs into this process; see :mod:`pan_fmu.teardown` for why the
+    process must end before the FMUs' native teardown. pytest's own status is kept.
+    """
+    teardown.guard()
+
+
+def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
+    teardown.set_exit_status(exitstatus)
