@@ -23,8 +23,12 @@ __all__ = [
     "recovery_times",
     "fault_peaks",
     "identification_times",
+    "faults_within",
     "summarize",
 ]
+
+#: a fault closer than this many steps to the last row strikes at the end of the run
+_AT_THE_END = 1e-9
 
 
 def columns(result: np.ndarray, base: str) -> np.ndarray:
@@ -175,14 +179,30 @@ def identification_times(result, fault_times, tol: float) -> list[float]:
     return [settle_time(time, error, a, b, tol) for a, b in spans]
 
 
+def faults_within(fault_times, time: np.ndarray, step: float) -> np.ndarray:
+    """The fault times before the last row of ``time`` (closer than 1e-9 steps to it: at it).
+
+    Examples
+    --------
+    >>> faults_within([1.0, 3.0, 5.0], np.arange(0.0, 3.01, 0.5), 0.5)
+    array([1.])
+    """
+    fault_times = np.asarray(fault_times, dtype=float)
+    return fault_times[fault_times < time[-1] - _AT_THE_END * step]
+
+
 def summarize(result: np.ndarray, scenario) -> dict[str, float]:
     """Every metric of one run of ``scenario`` (a ScalarScenario or VesselScenario), flat.
 
     Keys: ``iae <field>``; per fault k (1-based) ``peak <k>`` (largest tracking error in its
     window), ``recovery <k> (s)`` and ``identified <k> (s)``, for the faults within the run;
     ``violations``, ``max excess``, ``alloc err rms``, ``alloc err max``, ``w err final``.
+
+    A fault is within the run if it strikes before the last row: a fault at or after the stop
+    time has no output after it, nothing recovered or identified (it is left out, not
+    reported as recovered in 0 s).
     """
-    faults = scenario.faults.times[scenario.faults.times <= result["time"][-1]]
+    faults = faults_within(scenario.faults.times, result["time"], scenario.step)
     tracked = scenario.tracked()
     out = {f"iae {name}": value for name, value in tracking_iae(result, tracked).items()}
     events = scenario.events()

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from pan_fmu.campaign.measures import metric_names, run_metrics
 from pan_fmu.metrics import (
     allocation_error,
     bound_violations,
@@ -12,12 +13,14 @@ from pan_fmu.metrics import (
     fault_peaks,
     identification_times,
     settle_time,
+    summarize,
     tracking_iae,
 )
+from pan_fmu.scenarios import ScalarScenario
 
 
-def _result(**fields):
-    time = np.arange(0.0, 10.01, 0.5)
+def _result(time=None, **fields):
+    time = np.arange(0.0, 10.01, 0.5) if time is None else time
     dtype = [("time", float)] + [(name, float) for name in fields]
     result = np.zeros(time.size, dtype=dtype)
     result["time"] = time
@@ -58,3 +61,36 @@ def test_identification_and_peaks_per_fault():
     result = _result(**fields)
     assert identification_times(result, [2.0, 6.0], 0.05) == [1.0, 0.0]
     assert fault_peaks(result, {"plant.x": lambda t: 0.0}, [2.0, 6.0], [2.0, 6.0]) == [0.7, 0.0]
+
+
+def _scalar_run(scenario: ScalarScenario, stop: float) -> np.ndarray:
+    """A run of the scalar scenario to ``stop`` that tracks perfectly and never identifies
+    the faults (w_hat stays 1 while the plant's w changes at each fault)."""
+    time = np.arange(round(stop / scenario.step) + 1) * scenario.step
+    fields = {"plant.x": lambda t: np.array([scenario.reference(s) for s in t]),
+              "controller.v[1]": 0.0}
+    for j in (1, 2, 3):
+        fields |= {f"allocator.u[{j}]": 0.0, f"allocator.w_hat[{j}]": 1.0,
+                   f"plant.w[{j}]": lambda t, j=j: [scenario.faults.effectiveness(s)[j - 1]
+                                                    for s in t]}
+    return _result(time, **fields)
+
+
+@pytest.mark.parametrize(("stop", "reported"), [(100.0, 0), (180.0, 0), (180.5, 1), (320.0, 1),
+                                                (320.1, 2)])
+def test_summarize_leaves_out_the_faults_outside_the_run(stop, reported):
+    """Faults (45) at 180 s and 320 s: one at or after the last row is not in the run (not
+    'recovered in 0 s'); one before it is, and here is never identified (inf)."""
+    scenario = ScalarScenario().replace(stop_time=stop)
+    result = _scalar_run(scenario, stop)
+    summary = summarize(result, scenario)
+    per_fault = [key for key in summary if key.split()[0] in ("peak", "recovery", "identified")]
+    assert per_fault == [f"{name} {k}{unit}" for k in range(1, reported + 1)
+                         for name, unit in (("peak", ""), ("recovery", " (s)"),
+                                            ("identified", " (s)"))]
+    for k in range(1, reported + 1):
+        assert summary[f"recovery {k} (s)"] == 0.0  # x on its reference throughout
+        assert summary[f"identified {k} (s)"] == np.inf
+    campaign = run_metrics(result, scenario, metric_names("scalar"))
+    assert campaign["not identified"] == reported and campaign["not recovered"] == 0
+    assert campaign["identified max (s)"] == (np.inf if reported else 0.0)
