@@ -429,7 +429,8 @@ def test_non_finite_inputs_are_held_with_a_warning(fmus, name, inputs):
 
 
 #: packages of the project's environment that no FMU may need in its host
-NOT_IN_HOST = ("daqp", "numba", "llvmlite", "dask", "distributed", "libcosimpy", "tqdm")
+NOT_IN_HOST = ("daqp", "numba", "llvmlite", "dask", "distributed", "libcosimpy", "tqdm",
+               "control", "matplotlib")
 
 HOST_SCRIPT = """
 import importlib.abc, json, sys
@@ -454,7 +455,7 @@ print(json.dumps({"pan_fmu": pan_fmu.__file__, "finite": finite}))
 @pytest.mark.slow
 def test_fmus_run_from_their_own_resources_in_a_lean_host(fmus, tmp_path):
     """pan_fmu comes from the FMU's resources (the installed package is hidden), and neither
-    DAQP, numba nor the campaign and co-simulation packages are needed in the host."""
+    DAQP, numba, python-control nor the campaign and co-simulation packages are needed."""
     script = tmp_path / "host.py"
     script.write_text(HOST_SCRIPT)
     paths = [str(path) for path in fmus.values()]

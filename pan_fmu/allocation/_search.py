@@ -6,6 +6,12 @@ where numba is absent, with ``PAN_FMU_JIT=0`` in the environment before the impo
 numba's own ``NUMBA_DISABLE_JIT=1``, the same source runs uncompiled and gives the same numbers,
 only slower (about 0.1 ms per call on the vessel instead of a few microseconds).
 
+The copy of this package inside an FMU (``<fmu>/resources/pan_fmu``) runs uncompiled unless
+``PAN_FMU_JIT=1`` is set: a host unpacks an FMU into a fresh folder each time, where the kernel
+would be compiled again (about 6 s) on every load, for a run that costs 0.1 ms per step
+uncompiled. A host that has imported the installed ``pan_fmu`` first (our master, the campaign
+workers) runs the FMUs on its own, compiled kernel.
+
 Geometry (the paper's notation around (23)-(31) is loose; this is its intent). Every ``u`` with
 ``B_f u = v`` is ``u_p + N_f z`` (equations (12)-(15)). The normalised signal of actuator ``q`` is
 ``g_q = u_q / u_b_q`` with ``u_b_q`` the bound on the side of ``u_q`` (equations (16)-(18)), and
@@ -40,8 +46,11 @@ import numpy as np
 #: the compiled functions (numba dispatchers), for :func:`kernel_cache_files`
 _JITTED: list = []
 
+#: "0" inside an FMU's resources, "1" elsewhere (see the module docstring)
+_JIT_DEFAULT = "0" if Path(__file__).resolve().parents[2].name == "resources" else "1"
+
 try:
-    if os.environ.get("PAN_FMU_JIT", "1") == "0":
+    if os.environ.get("PAN_FMU_JIT", _JIT_DEFAULT) == "0":
         raise ImportError("PAN_FMU_JIT=0: the kernel runs uncompiled")
     from numba import njit as _njit
 
