@@ -50,6 +50,9 @@ from tqdm import tqdm
 from pan_fmu import figures
 from pan_fmu.allocation import ALLOCATORS as _STRATEGIES
 from pan_fmu.build import ROOT
+from pan_fmu.campaign.config import FAULT_KINDS, REFERENCE_KEYS
+from pan_fmu.campaign.runners import fault_schedule, reference_changes
+from pan_fmu.campaign.sampling import Fault
 from pan_fmu.loop import ALGORITHMS
 from pan_fmu.report import write_report
 from pan_fmu.scenarios import SCENARIOS, ScalarScenario, VesselScenario
@@ -82,6 +85,21 @@ class RunSettings:
         to a whole number of communication steps.
     algorithm : {"gauss-seidel", "jacobi"}, optional
         The master's ordering of the FMUs in a step.
+    faults : tuple of Fault, optional
+        The plant's faults (the campaign's :class:`~pan_fmu.campaign.sampling.Fault`, actuators
+        1-based); they replace the scenario's schedule ((45) scalar, (56) vessel). Default
+        None: the scenario's.
+    reference : tuple of (str, float), optional
+        Reference overrides ``(key, value)``, keys of
+        :data:`~pan_fmu.campaign.config.REFERENCE_KEYS` (scalar ``amplitude``, ``period``;
+        vessel ``x``, ``y``, ``psi``: the final set-point), as in a campaign.
+
+    Examples
+    --------
+    >>> faults = (Fault.from_token("3:loss:0@4"), Fault.from_token("1:stuck:2.5@6"))
+    >>> model = RunSettings("scalar", faults=faults, reference=(("amplitude", 1.5),)).model
+    >>> model.faults.times.tolist(), model.reference_amplitude
+    ([4.0, 6.0], 1.5)
     """
 
     scenario: str
@@ -91,6 +109,8 @@ class RunSettings:
     seed: int = 0
     stop_time: float | None = None
     algorithm: str = "gauss-seidel"
+    faults: tuple[Fault, ...] | None = None
+    reference: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self) -> None:
         _check_choice("scenario", self.scenario, tuple(SCENARIOS))
@@ -104,6 +124,14 @@ class RunSettings:
         if self.stop_time is not None and not (math.isfinite(self.stop_time)
                                                and self.stop_time > 0):
             raise ValueError(f"stop_time must be a finite number > 0 (s), not {self.stop_time!r}")
+        for key, value in self.reference:
+            _check_choice("reference key", key, REFERENCE_KEYS[self.scenario])
+            if not math.isfinite(value):
+                raise ValueError(f"reference {key} must be a finite number, not {value!r}")
+        base = SCENARIOS[self.scenario]()
+        for fault in self.faults or ():
+            _check_fault(fault, base.B_matrix.shape[1], base.umin, base.umax)
+        self.model.tracked()  # builds the schedule and the reference: their own checks run
 
     @property
     def model(self) -> ScalarScenario | VesselScenario:
@@ -115,6 +143,9 @@ class RunSettings:
             changes["excitation"] = self.excitation
         if "seed" in {f.name for f in dataclasses.fields(base)}:
             changes["seed"] = self.seed
+        if self.faults is not None:
+            changes["faults"] = fault_schedule(self.faults, base.B_matrix.shape[1])
+        changes.update(reference_changes(self.scenario, self.reference))
         return base.replace(**changes)
 
     @property
@@ -136,18 +167,39 @@ class RunSettings:
         return run_parameters(self.model, self.allocator, self.algorithm)
 
     def describe(self) -> dict[str, object]:
-        """The settings as a table for the report."""
+        """The settings as a table for the report (the faults and reference when given)."""
         model = self.model
-        return {"scenario": self.scenario, "allocator": self.allocator,
-                "adaptive (RLS)": self.adaptive, "excitation": float(model.excitation),
-                "seed": self.seed if self.scenario == "vessel" else "- (no noise)",
-                "stop time [s]": round(model.stop_time, 9), "step [s]": model.step,
-                "algorithm": self.algorithm}
+        table: dict[str, object] = {
+            "scenario": self.scenario, "allocator": self.allocator,
+            "adaptive (RLS)": self.adaptive, "excitation": float(model.excitation),
+            "seed": self.seed if self.scenario == "vessel" else "- (no noise)",
+            "stop time [s]": round(model.stop_time, 9), "step [s]": model.step,
+            "algorithm": self.algorithm}
+        if self.faults is not None:
+            table["faults"] = " ".join(f.token() for f in self.faults) or "none"
+        if self.reference:
+            table["reference"] = " ".join(f"{k}={v:.12g}" for k, v in self.reference)
+        return table
 
 
 def _check_choice(name: str, value: object, choices: Sequence[str]) -> None:
     if value not in choices:
         raise ValueError(f"{name} must be one of {', '.join(choices)}, not {value!r}")
+
+
+def _check_fault(fault: Fault, m: int, umin: float, umax: float) -> None:
+    """A fault the plant can take: actuator in 1..m, onset >= 0, a loss's effectiveness in
+    [0, 1] (equation (6)), a stuck position within the bounds."""
+    token = fault.token()
+    _check_choice(f"fault {token}: kind", fault.kind, FAULT_KINDS)
+    if not 1 <= fault.actuator <= m:
+        raise ValueError(f"fault {token}: actuator must be in 1..{m}, not {fault.actuator}")
+    if not (math.isfinite(fault.time) and fault.time >= 0):
+        raise ValueError(f"fault {token}: time must be a finite number >= 0 (s)")
+    low, high = (0.0, 1.0) if fault.kind == "loss" else (umin, umax)
+    if not low <= fault.value <= high:
+        raise ValueError(f"fault {token}: {fault.kind} value must be in [{low:g}, {high:g}], "
+                         f"not {fault.value:g}")
 
 
 def simulate_run(settings: RunSettings, build_dir: str | Path = BUILD_DIR) -> np.ndarray:
@@ -480,6 +532,23 @@ def _number(kind: type, low: float, strict: bool) -> Callable[[str], float | int
     return parse
 
 
+def _fault_token(text: str) -> Fault:
+    """An argparse type: ``ACTUATOR:KIND:VALUE@TIME`` (:meth:`Fault.from_token`)."""
+    try:
+        return Fault.from_token(text)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
+
+
+def _reference_token(text: str) -> tuple[str, float]:
+    """An argparse type: ``KEY=VALUE``, the campaign's ``reference`` column."""
+    key, _, value = text.partition("=")
+    try:
+        return key.strip(), float(value)  # no "=": value "" is no number either
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not of the form KEY=VALUE") from None
+
+
 def _defaults(name: str, unit: str = "") -> str:
     """The default of a scenario field in each scenario, for a help text."""
     return ", ".join(f"{key} {getattr(cls(), name):g}{unit}" for key, cls in SCENARIOS.items())
@@ -521,6 +590,16 @@ def configure_run(parser: argparse.ArgumentParser) -> None:
                         help="allocation method of the allocator FMU (default pan)")
     parser.add_argument("--no-adapt", action="store_true",
                         help="switch the RLS estimation off (the allocator assumes W = I)")
+    parser.add_argument("--fault", type=_fault_token, action="append", dest="faults",
+                        metavar="ACTUATOR:KIND:VALUE@TIME",
+                        help="a fault of the plant from TIME s on, repeatable; replaces the "
+                             "scenario's faults. KIND loss: effectiveness VALUE in [0, 1]; "
+                             "stuck: the actuator applies VALUE (within its bounds); "
+                             "e.g. 2:loss:0@61.3 (the tokens of a campaign's report)")
+    parser.add_argument("--reference", type=_reference_token, action="append", default=[],
+                        metavar="KEY=VALUE",
+                        help="reference override, repeatable: scalar amplitude, period (s); "
+                             "vessel x, y, psi (final set-point, bis length and rad)")
     parser.add_argument("--out", type=Path, metavar="DIR",
                         help="output folder (default out/<scenario>-<allocator>)")
 
@@ -622,7 +701,8 @@ def run_run(args: argparse.Namespace) -> int:
 
     def work() -> Path:
         settings = RunSettings(args.scenario, args.allocator, adaptive=not args.no_adapt,
-                               **_options(args))
+                               faults=None if args.faults is None else tuple(args.faults),
+                               reference=tuple(args.reference), **_options(args))
         return run_experiment(settings, out, args.build_dir, args.dpi)
 
     return _guarded("run", work, out / "result.csv")

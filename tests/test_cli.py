@@ -9,15 +9,24 @@ not reach its FMU parameter would show.
 from __future__ import annotations
 
 import os
+import re
+import shlex
 import signal
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 from fmpy.util import read_csv
 
+from pan_fmu.campaign.config import parse_config
+from pan_fmu.campaign.report import write_report
+from pan_fmu.campaign.runners import make_runner, scenario_of
+from pan_fmu.campaign.sampling import Fault, draw_runs
+from pan_fmu.campaign.store import SummaryStore
+from pan_fmu.campaign.task import execute
 from pan_fmu.cli import COMMANDS, main
 from pan_fmu.experiment import RunSettings
 from pan_fmu.figures import estimate_figure, indexed, position_figure
@@ -74,7 +83,8 @@ def test_help_of_every_command(capsys, command):
 def test_run_help_lists_every_option(capsys):
     _, out, _ = cli(capsys, "run", "--help")
     for option in ("--allocator", "--no-adapt", "--excitation", "--seed", "--stop-time",
-                   "--algorithm", "--out", "{scalar,vessel}", "pan,pinv,rpi,direct,qp"):
+                   "--algorithm", "--fault", "--reference", "--out", "{scalar,vessel}",
+                   "pan,pinv,rpi,direct,qp"):
         assert option in out, option
 
 
@@ -86,6 +96,16 @@ def test_run_help_lists_every_option(capsys):
     ["run", "scalar", "--stop-time", "0"],
     ["run", "scalar", "--excitation", "nan"],
     ["run", "scalar", "--algorithm", "newton"],
+    ["run", "scalar", "--fault", "2-loss"],
+    ["run", "scalar", "--fault", "4:loss:0@1"],
+    ["run", "scalar", "--fault", "1:broken:0@1"],
+    ["run", "scalar", "--fault", "1:loss:1.5@1"],
+    ["run", "scalar", "--fault", "1:stuck:9@1"],
+    ["run", "scalar", "--fault", "1:loss:0@-1"],
+    ["run", "scalar", "--reference", "period"],
+    ["run", "scalar", "--reference", "period=0"],
+    ["run", "scalar", "--reference", "period=nan"],
+    ["run", "vessel", "--reference", "amplitude=1"],
     ["compare", "scalar", "--allocators", "pan,foo"],
     ["compare", "scalar", "--excitation", "0"],
     ["demo", "--phases", "build,paint"],
@@ -193,6 +213,52 @@ def test_run_vessel_options_reach_the_fmus(capsys, tmp_path, build_dir):
     other_seed = loop_of(RunSettings("vessel", "rpi", adaptive=False, excitation=0.0, seed=4,
                                      stop_time=3.0, algorithm="jacobi"))
     assert not np.array_equal(result["plant.nu[2]"], other_seed["plant.nu[2]"])
+
+
+def test_run_vessel_fault_and_reference_tokens_reach_the_fmus(capsys, tmp_path, build_dir):
+    """A loss and a stuck thruster, and the set-point x of the reference (from 5.57 s on)."""
+    argv = ["run", "vessel", "--stop-time", "8", "--fault", "2:loss:0@0.5", "--fault",
+            "5:stuck:-0.3@1.2", "--reference", "x=1.5", "--out", tmp_path, "--build-dir",
+            build_dir]
+    assert cli(capsys, *argv)[0] == 0
+    result = read_csv(tmp_path / "result.csv")
+    faults = (Fault(2, 0.5, "loss", 0.0), Fault(5, 1.2, "stuck", -0.3))
+    settings = RunSettings("vessel", stop_time=8.0, faults=faults, reference=(("x", 1.5),))
+    assert_same_run(result, loop_of(settings), list(result.dtype.names[1:]))
+    after = result["time"] > 1.2
+    assert np.all(result["plant.w[2]"][after] == 0.0) and np.all(result["plant.w[5]"] == 1.0)
+    default = loop_of(RunSettings("vessel", stop_time=8.0, faults=faults))
+    # the set-point x = 1.5, not 2, from 5.57 s on: a smaller surge demand
+    assert result["controller.v[1]"][-1] < default["controller.v[1]"][-1] - 0.01
+    assert "| faults | 2:loss:0@0.5 5:stuck:-0.3@1.2 |" in (tmp_path / "report.md").read_text()
+
+
+def test_command_of_a_campaign_report_repeats_the_campaigns_cosimulation(capsys, tmp_path,
+                                                                         build_dir):
+    """The worst-case command line of a campaign's report, run as written (but --out and
+    --build-dir), gives the campaign's own co-simulation of that case."""
+    config = parse_config({
+        "campaign": {"scenario": "scalar", "runs": 1, "seed": 5, "allocators": ["qp"],
+                     "stop_time": 3.0},
+        "faults": {"count": [2, 2], "time": [0.5, 2.5], "kinds": {"loss": 1, "stuck": 1}},
+        "reference": {"amplitude": [0.5, 1.8]}})
+    (spec,) = draw_runs(config)
+    assert {f.kind for f in spec.faults} == {"loss", "stuck"}
+    loop = make_runner(replace(config, runner="loop"))
+    store = SummaryStore(tmp_path / "campaign", config.to_dict(), loop.metric_names)
+    store.append(execute(spec, loop))
+    rerun = {"stop_time": config.stop_time, "algorithm": config.algorithm,
+             "adaptive": config.adaptive, "excitation": config.excitation}
+    report = write_report(store.rows(), loop.headlines, tmp_path / "campaign", "campaign", rerun)
+    argv = shlex.split(re.findall(r"`(pan-fmu run [^`]*)`", report.read_text())[0])
+    assert argv[-2:] == ["--out", f"out/{spec.run_id}"] and argv.count("--fault") == 2
+    status, _, err = cli(capsys, *argv[1:-1], tmp_path / "run", "--build-dir", build_dir)
+    assert status == 0, err
+    result = read_csv(tmp_path / "run" / "result.csv")
+    cosim = make_runner(config).simulate(spec, scenario_of(spec))
+    assert_same_run(result, cosim, list(cosim.dtype.names[1:]))
+    loss = next(f for f in spec.faults if f.kind == "loss")
+    assert result[f"plant.w[{loss.actuator}]"][-1] == loss.value
 
 
 def test_compare_scalar_draws_figures_8_to_11(capsys, tmp_path, build_dir):
