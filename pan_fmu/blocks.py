@@ -14,7 +14,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-__all__ = ["as_vector", "as_positive", "as_step", "variables"]
+__all__ = ["as_vector", "as_scalar", "as_positive", "as_step", "variables"]
 
 
 def as_vector(name: str, value: Any, size: int | None = None) -> np.ndarray:
@@ -50,6 +50,19 @@ def as_vector(name: str, value: Any, size: int | None = None) -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be finite, got {arr}")
     return arr
+
+
+def as_scalar(name: str, value: Any) -> float:
+    """Return ``value`` (a number or a length-1 array) as a finite float, or raise ValueError.
+
+    The checks and messages are those of :func:`as_vector` with ``size=1``.
+
+    Examples
+    --------
+    >>> as_scalar("gain", [-2.2])
+    -2.2
+    """
+    return float(as_vector(name, value, 1)[0])
 
 
 def as_positive(name: str, value: Any) -> float:

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pan_fmu.blocks import as_positive, as_vector
+from pan_fmu.blocks import as_positive, as_scalar, as_vector
 from pan_fmu.faults import check_effectiveness
 
 __all__ = ["RLSSettings", "EffectivenessRLS", "NullSpaceExcitation", "max_step_in_box"]
@@ -251,7 +251,7 @@ class NullSpaceExcitation:
         self.umin = as_vector("umin", umin)
         self.umax = as_vector("umax", umax, self.umin.size)
         self.m = self.umin.size
-        self.amplitude = float(as_vector("amplitude", amplitude, 1)[0])
+        self.amplitude = as_scalar("amplitude", amplitude)
         if self.amplitude < 0.0:
             raise ValueError(f"amplitude must be >= 0, got {amplitude!r}")
         self.period = as_positive("period", period)

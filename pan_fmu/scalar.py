@@ -24,7 +24,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy.linalg import expm
 
-from pan_fmu.blocks import as_positive, as_step, as_vector
+from pan_fmu.blocks import as_positive, as_scalar, as_step, as_vector
 from pan_fmu.faults import FaultSchedule, scalar_faults
 
 __all__ = [
@@ -122,13 +122,13 @@ class ScalarPlant:
     """
 
     def __init__(self, A: float = 1.2, B=(1.0, 1.0, 1.0), x0: float = 0.0, faults=None):
-        self.A = float(as_vector("A", A, 1)[0])
+        self.A = as_scalar("A", A)
         self.B = as_vector("B", B)
         self.m = self.B.size
         self.faults = scalar_faults() if faults is None else faults
         if not isinstance(self.faults, FaultSchedule) or self.faults.m != self.m:
             raise ValueError(f"faults must be a FaultSchedule for {self.m} actuators")
-        self.x = float(as_vector("x0", x0, 1)[0])
+        self.x = as_scalar("x0", x0)
         self.t = 0.0
         self._zoh = _ZohCache(self.A, self.B)
 
@@ -181,11 +181,11 @@ class ScalarObserver:
     """
 
     def __init__(self, A: float = 1.2, x0: float = 0.0, m: int = 3):
-        self.A = float(as_vector("A", A, 1)[0])
+        self.A = as_scalar("A", A)
         self.m = int(m)
         if self.m < 1:
             raise ValueError(f"m must be >= 1, got {m!r}")
-        self.x_prev = float(as_vector("x0", x0, 1)[0])
+        self.x_prev = as_scalar("x0", x0)
         self.y = np.zeros(1)
         self._zoh = _ZohCache(self.A, np.ones(1))
 
@@ -202,7 +202,7 @@ class ScalarObserver:
         paired with the interval (Gauss-Seidel or Jacobi).
         """
         as_step(t, h)
-        x = float(as_vector("x", x, 1)[0])
+        x = as_scalar("x", x)
         as_vector("u", u, self.m)
         Ad, Bd = self._zoh(h)
         self.y = np.array([(x - Ad * self.x_prev) / Bd[0]])
@@ -224,7 +224,7 @@ class SquareWave:
     """
 
     def __init__(self, amplitude: float = 2.0, period: float = 40.0):
-        self.amplitude = float(as_vector("amplitude", amplitude, 1)[0])
+        self.amplitude = as_scalar("amplitude", amplitude)
         self.period = as_positive("period", period)
 
     def __call__(self, t: float) -> float:
@@ -254,8 +254,8 @@ class ScalarController:
     """
 
     def __init__(self, gain: float = -2.2, A: float = 1.2, reference=None):
-        self.gain = float(as_vector("gain", gain, 1)[0])
-        self.A = float(as_vector("A", A, 1)[0])
+        self.gain = as_scalar("gain", gain)
+        self.A = as_scalar("A", A)
         self.reference = SquareWave() if reference is None else reference
         if not callable(self.reference):
             raise ValueError("reference must be callable r(t)")
@@ -269,7 +269,7 @@ class ScalarController:
     def step(self, t: float, h: float, x: float) -> ControllerOutputs:
         """Read x at t; return v for t + h."""
         t, h = as_step(t, h)
-        x = float(as_vector("x", x, 1)[0])
+        x = as_scalar("x", x)
         r = self.reference(t + h)
         self.v = np.array([self.gain * (x - r) - self.A * r])
         return self.outputs

@@ -30,7 +30,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from pan_fmu.blocks import as_positive, as_step, as_vector
+from pan_fmu.blocks import as_positive, as_scalar, as_step, as_vector
 from pan_fmu.faults import FaultSchedule, vessel_faults
 from pan_fmu.scalar import ObserverOutputs
 
@@ -188,9 +188,9 @@ class SupplyVessel:
             raise ValueError(f"B must be a finite 3 x m matrix, got shape {self.B.shape}")
         self.m = self.B.shape[1]
         self.M_inv = np.linalg.inv(self.M)
-        self.k_b = float(as_vector("k_b", k_b, 1)[0])
-        self.bias_rate = float(as_vector("bias_rate", bias_rate, 1)[0])
-        self.bias_gain = float(as_vector("bias_gain", bias_gain, 1)[0])
+        self.k_b = as_scalar("k_b", k_b)
+        self.bias_rate = as_scalar("bias_rate", bias_rate)
+        self.bias_gain = as_scalar("bias_gain", bias_gain)
         self.faults = vessel_faults() if faults is None else faults
         if not isinstance(self.faults, FaultSchedule) or self.faults.m != self.m:
             raise ValueError(f"faults must be a FaultSchedule for {self.m} actuators")
