@@ -3,8 +3,9 @@
 Every run goes through the FMUs built by ``pan-fmu build`` (``build/fmus/``, gathered in the
 scenario archives ``build/scalar.ssp`` and ``build/vessel.ssp``) and through our master
 :func:`pan_fmu.cosim.simulate`, never around them. The user's choices become FMU parameters
-(allocator ``method``, ``adaptive``, ``excitation``; plant ``seed``) or master arguments
-(``stop_time``, ``algorithm``), set on the system read from the archive.
+(allocator ``method``, ``adaptive``, ``excitation``; plant ``seed`` and fault table, from
+``--fault`` tokens as a campaign writes them; controller reference, from ``--reference``) or
+master arguments (``stop_time``, ``algorithm``), set on the system read from the archive.
 
 * :func:`run_experiment` (``pan-fmu run``): ``result.csv`` (FMPy's CSV), ``report.md`` (the
   metrics of SPEC.md section 7, from :mod:`pan_fmu.metrics`) and the scenario's figures.
