@@ -179,9 +179,9 @@ class EffectivenessRLS:
         s = self.settings
         if not (np.isfinite(u).all() and np.isfinite(y).all()):
             return self.w
-        if self.scale * np.linalg.norm(self._Bs * u) <= s.min_regressor:
-            return self.w
         phi = self.regressor(u)
+        if self.scale * np.linalg.norm(phi[:, : self.m]) <= s.min_regressor:  # B diag(u) / max|B|
+            return self.w
         error = y / self.scale - phi @ self.theta
         self._detect_jump(self.scale * error, y)
         PphiT = self.P @ phi.T
