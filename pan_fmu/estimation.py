@@ -161,13 +161,6 @@ class EffectivenessRLS:
             phi = np.hstack([phi, np.eye(self.n)])
         return phi
 
-    def prediction_error(self, u, y) -> np.ndarray:
-        """y - B diag(u) w_hat - d_hat, units of y."""
-        u = np.asarray(u, dtype=float).reshape(self.m)
-        return np.asarray(y, dtype=float).reshape(self.n) - self.scale * (
-            self.regressor(u) @ self.theta
-        )
-
     def update(self, u, y) -> np.ndarray:
         """Take one measurement y of the force produced by u; return the new estimate of w.
 
