@@ -105,7 +105,7 @@ class AdaptiveAllocator:
             raise ValueError(f"measurement_delay must be an integer >= 1, got {measurement_delay}")
         start = np.zeros(self.m)
         self.history = deque([start] * int(measurement_delay), maxlen=int(measurement_delay))
-        self._outputs = AllocatorOutputs(start, self.estimator.w.copy(), 0, 0)
+        self._outputs = AllocatorOutputs(start, self.estimator.w, 0, 0)
 
     @property
     def outputs(self) -> AllocatorOutputs:
@@ -114,15 +114,15 @@ class AdaptiveAllocator:
 
     @property
     def w_hat(self) -> np.ndarray:
-        """The current effectiveness estimate."""
-        return self.estimator.w.copy()
+        """The current effectiveness estimate (a copy)."""
+        return self.estimator.w
 
     def step(self, t: float, h: float, v, y) -> AllocatorOutputs:
         """Read v and y at t; return the command for t + h."""
         t, h = as_step(t, h)
         if self.adaptive:
             self.estimator.update(self.history[0], y)
-        w_hat = self.estimator.w.copy()
+        w_hat = self.estimator.w  # a copy of the estimate
         result = self.allocator.allocate(v, w_hat)
         u = result.u
         if self.excitation.enabled and result.status != "invalid-input":
