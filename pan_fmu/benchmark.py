@@ -30,7 +30,7 @@ from scipy.optimize import linprog
 from pan_fmu.allocation import EXACT_RTOL, make_allocator
 from pan_fmu.allocation._search import COMPILED
 from pan_fmu.allocation.direct import bodson_lp, min_linf_lp
-from pan_fmu.allocation.qp import Q_WEIGHT, R_WEIGHT, qp44_matrices
+from pan_fmu.allocation.qp import Q_WEIGHT, R_WEIGHT, qp44_matrices, unit_scale
 
 #: Table II of the paper, seconds per call (average of 4000 iterations)
 PAPER_TABLE_II = {"pan": 0.5804e-3, "qp": 10.4e-3, "direct": 11.1e-3}
@@ -122,7 +122,7 @@ def _timed(call: Callable, args: Iterator) -> tuple[list[float], list]:
 
 def _raw_daqp(p: Problem):
     """The DAQP call of (44) alone, with H and f built beforehand (weights as ``qp``)."""
-    H, G = qp44_matrices(p.B * p.w, Q_WEIGHT, R_WEIGHT, 1.0 / np.max(np.abs(p.B)))
+    H, G = qp44_matrices(p.B * p.w, Q_WEIGHT, R_WEIGHT, unit_scale(p.B))
     A = np.zeros((0, p.B.shape[1]))
     return _timed(daqp.solve, ((H, G @ v, A, p.hi, p.lo) for v in p.demands))[0]
 

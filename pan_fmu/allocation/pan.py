@@ -12,7 +12,7 @@ import numpy as np
 from . import _search
 from .base import Allocator, Factorisation, box_origin
 from .direct import min_linf_lp
-from .qp import Q_WEIGHT, R_WEIGHT, check_weights, solve_qp44
+from .qp import Q_WEIGHT, R_WEIGHT, check_weights, solve_qp44, unit_scale
 
 _STATUS = {_search.EXACT: "exact", _search.SCALED: "scaled", _search.INVALID: "invalid-input"}
 
@@ -77,8 +77,7 @@ class PANAllocator(Allocator):
         if self.max_steps < 1:
             raise ValueError(f"max_steps must be >= 1, got {max_steps}")
         self._work = np.empty(_search.workspace_size(self.n, self.m))
-        scale = 1.0 / max(np.max(np.abs(self.B)), 1e-300)
-        self._qp = (*check_weights(q_weight, r_weight), scale)
+        self._qp = (*check_weights(q_weight, r_weight), unit_scale(self.B))
 
     def _solve_safe(self, v, fac: Factorisation, lo, hi):
         """Run the kernel, which checks ``v``, clips ``u`` and computes ``achieved`` itself."""

@@ -29,6 +29,19 @@ QP_BACKEND = "bvls" if daqp is None else "daqp"
 Q_WEIGHT, R_WEIGHT = 1e12, 1.0
 
 
+def unit_scale(B: np.ndarray) -> float:
+    """Return ``1 / max|B|``, the scaling of (44) that makes the default weights unit-free.
+
+    An all-zero ``B`` gives ``1e300`` (finite).
+
+    Examples
+    --------
+    >>> unit_scale(np.array([[2.0, -4.0]]))
+    0.25
+    """
+    return 1.0 / max(float(np.max(np.abs(B))), 1e-300)
+
+
 def check_weights(q_weight: float, r_weight: float) -> tuple[float, float]:
     """Return the weights of (44) as floats; ValueError unless both are finite and > 0."""
     for name, value in (("q_weight", q_weight), ("r_weight", r_weight)):
@@ -133,7 +146,7 @@ class QPAllocator(Allocator):
     ):
         super().__init__(B, umin, umax, **options)
         self.q_weight, self.r_weight = check_weights(q_weight, r_weight)
-        self._scale = 1.0 / max(np.max(np.abs(self.B)), 1e-300)
+        self._scale = unit_scale(self.B)
         self._matrices: tuple[Factorisation | None, tuple] = (None, ())
 
     def _solve(self, v, fac: Factorisation, lo, hi):
