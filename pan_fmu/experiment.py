@@ -597,6 +597,9 @@ def configure_run(parser: argparse.ArgumentParser) -> None:
                              "scenario's faults. KIND loss: effectiveness VALUE in [0, 1]; "
                              "stuck: the actuator applies VALUE (within its bounds); "
                              "e.g. 2:loss:0@61.3 (the tokens of a campaign's report)")
+    parser.add_argument("--no-faults", action="store_true",
+                        help="a fault-free plant: drop the scenario's faults (what a campaign's "
+                             "report writes for a case drawn with no fault)")
     parser.add_argument("--reference", type=_reference_token, action="append", default=[],
                         metavar="KEY=VALUE",
                         help="reference override, repeatable: scalar amplitude, period (s); "
@@ -700,9 +703,14 @@ def run_run(args: argparse.Namespace) -> int:
     """``pan-fmu run``: see :func:`run_experiment`."""
     out = args.out or Path("out") / f"{args.scenario}-{args.allocator}"
 
+    if args.no_faults and args.faults:
+        print("pan-fmu run: error: --no-faults and --fault exclude each other", file=sys.stderr)
+        return 2
+    faults = () if args.no_faults else None if args.faults is None else tuple(args.faults)
+
     def work() -> Path:
         settings = RunSettings(args.scenario, args.allocator, adaptive=not args.no_adapt,
-                               faults=None if args.faults is None else tuple(args.faults),
+                               faults=faults,
                                reference=tuple(args.reference), **_options(args))
         return run_experiment(settings, out, args.build_dir, args.dpi)
 

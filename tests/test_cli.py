@@ -22,7 +22,7 @@ import pytest
 from fmpy.util import read_csv
 
 from pan_fmu.campaign.config import parse_config
-from pan_fmu.campaign.report import write_report
+from pan_fmu.campaign.report import reproduce_command, write_report
 from pan_fmu.campaign.runners import make_runner, scenario_of
 from pan_fmu.campaign.sampling import Fault, draw_runs
 from pan_fmu.campaign.store import SummaryStore
@@ -102,6 +102,7 @@ def test_run_help_lists_every_option(capsys):
     ["run", "scalar", "--fault", "1:loss:1.5@1"],
     ["run", "scalar", "--fault", "1:stuck:9@1"],
     ["run", "scalar", "--fault", "1:loss:0@-1"],
+    ["run", "scalar", "--no-faults", "--fault", "1:loss:0@1"],
     ["run", "scalar", "--reference", "period"],
     ["run", "scalar", "--reference", "period=0"],
     ["run", "scalar", "--reference", "period=nan"],
@@ -231,6 +232,20 @@ def test_run_vessel_fault_and_reference_tokens_reach_the_fmus(capsys, tmp_path, 
     # the set-point x = 1.5, not 2, from 5.57 s on: a smaller surge demand
     assert result["controller.v[1]"][-1] < default["controller.v[1]"][-1] - 0.01
     assert "| faults | 2:loss:0@0.5 5:stuck:-0.3@1.2 |" in (tmp_path / "report.md").read_text()
+
+
+def test_run_with_no_faults_is_the_fault_free_plant(capsys, tmp_path, build_dir):
+    """``--no-faults`` (what a campaign's report writes for a case drawn with no fault)."""
+    argv = ["run", "scalar", "--stop-time", "200", "--no-faults", "--out", tmp_path,
+            "--build-dir", build_dir]
+    assert cli(capsys, *argv)[0] == 0
+    result = read_csv(tmp_path / "result.csv")
+    assert all(np.all(result[f"plant.w[{j}]"] == 1.0) for j in (1, 2, 3))  # (45) would fail 3
+    assert_same_run(result, loop_of(RunSettings("scalar", stop_time=200.0, faults=())),
+                    list(result.dtype.names[1:]))
+    row = {"run_id": "00000-pan", "scenario": "scalar", "allocator": "pan", "seed": "0",
+           "faults": "", "reference": ""}
+    assert reproduce_command(row, 200.0, "gauss-seidel", True, None).split()[-3] == "--no-faults"
 
 
 def test_command_of_a_campaign_report_repeats_the_campaigns_cosimulation(capsys, tmp_path,

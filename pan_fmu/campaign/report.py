@@ -127,8 +127,11 @@ def reproduce_command(row: dict[str, str], stop_time: float, algorithm: str, ada
         args.append("--no-adapt")
     if excitation is not None:
         args += ["--excitation", f"{excitation:g}"]
-    for token in row["faults"].split():
+    tokens = row["faults"].split()
+    for token in tokens:
         args += ["--fault", token]
+    if not tokens:
+        args.append("--no-faults")
     for token in row["reference"].split():
         args += ["--reference", token]
     args += ["--out", f"out/{row['run_id']}"]
