@@ -89,10 +89,9 @@ def solve_qp44(
     >>> ok, np.round(u, 6)
     (True, array([0.5, 0.5]))
     """
-    Bs = Bf * scale
     if backend == "bvls":
         m = Bf.shape[1]
-        A = np.vstack([np.sqrt(q_weight) * Bs, np.sqrt(r_weight) * np.eye(m)])
+        A = np.vstack([np.sqrt(q_weight) * (Bf * scale), np.sqrt(r_weight) * np.eye(m)])
         b = np.concatenate([np.sqrt(q_weight) * scale * v, np.zeros(m)])
         res = lsq_linear(A, b, bounds=(lo, hi), method="bvls")
         return res.x, int(res.nit), res.status > 0
