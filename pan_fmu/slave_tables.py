@@ -41,6 +41,12 @@ def _padded(table: np.ndarray, rows: int, fill: float = 0.0) -> np.ndarray:
     return np.concatenate([table, pad])
 
 
+def _padded_times(times: np.ndarray, rows: int) -> np.ndarray:
+    """``times`` extended to ``rows`` strictly increasing instants (1 s apart after the last)."""
+    last = times[-1] if times.size else 0.0
+    return np.concatenate([times, last + 1.0 + np.arange(rows - times.size)])
+
+
 def _count(p: dict[str, Any], name: str, rows: int) -> int:
     count = int(p[name])
     if not 0 <= count <= rows:
@@ -62,9 +68,7 @@ def declare_faults(slave, schedule: FaultSchedule, rows: int) -> None:
     """
     k = schedule.times.size
     slave.parameter("fault_count", np.int64(k), None, "number of rows of the fault table in use")
-    last = schedule.times[-1] if k else 0.0
-    times = np.concatenate([schedule.times, last + 1.0 + np.arange(rows - k)])
-    slave.parameter("fault_time", times, "s",
+    slave.parameter("fault_time", _padded_times(schedule.times, rows), "s",
                     "fault table: instant from which row k holds (strictly increasing)")
     slave.parameter("fault_w", _padded(schedule.w_table, rows, 1.0), "1",
                     "fault table: effectiveness w_j in [0, 1] of row k")
@@ -95,8 +99,7 @@ def declare_reference(slave, ref: Reference, rows: int) -> None:
     """Declare the reference-table parameters of ``slave`` with ``ref`` as start values."""
     k = ref.times.size
     slave.parameter("ref_count", np.int64(k), None, "number of rows of the reference table in use")
-    times = np.concatenate([ref.times, ref.times[-1] + 1.0 + np.arange(rows - k)])
-    slave.parameter("ref_time", times, "s",
+    slave.parameter("ref_time", _padded_times(ref.times, rows), "s",
                     "reference table: instant from which row k holds (strictly increasing)")
     slave.parameter("ref_eta", _padded(ref.points, rows), ETA_UNITS,
                     "reference table: set-point eta_d of row k (bis length, bis length, rad)")
