@@ -2,7 +2,28 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from .base import Allocator, Factorisation
+
+
+def pinv_solution(v: np.ndarray, fac: Factorisation, origin: np.ndarray) -> np.ndarray:
+    """Return ``o + P_f (v - B_f o)``: the minimum-norm solution (11) about the box origin ``o``.
+
+    Parameters
+    ----------
+    v : ndarray, shape (n,)
+    fac : Factorisation
+        Factors of ``B_f``.
+    origin : ndarray, shape (m,)
+        :func:`~pan_fmu.allocation.base.box_origin` of the box.
+
+    Returns
+    -------
+    ndarray, shape (m,)
+        Not clipped.
+    """
+    return origin + fac.pinv @ (v - fac.Bf @ origin)
 
 
 class PinvAllocator(Allocator):
@@ -23,5 +44,4 @@ class PinvAllocator(Allocator):
     name = "pinv"
 
     def _solve(self, v, fac: Factorisation, lo, hi):
-        origin = self.origin(lo, hi)
-        return origin + fac.pinv @ (v - fac.Bf @ origin), None, 0  # clipped by the base class
+        return pinv_solution(v, fac, self.origin(lo, hi)), None, 0  # clipped by the base class

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .base import Allocator, Factorisation
+from .pinv import pinv_solution
 
 
 class RPIAllocator(Allocator):
@@ -40,7 +41,7 @@ class RPIAllocator(Allocator):
 
     def _solve(self, v, fac: Factorisation, lo, hi):
         origin = self.origin(lo, hi)
-        u = origin + fac.pinv @ (v - fac.Bf @ origin)
+        u = pinv_solution(v, fac, origin)
         free = np.ones(self.m, dtype=bool)
         iterations = 0
         while iterations < self.max_iter:
