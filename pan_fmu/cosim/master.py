@@ -229,11 +229,12 @@ class _Bus:
         for c in system.connections:
             _check_connection(c, slaves)
             _add_once(reals[c.start_component], c.start_variable)
-        recorded = _recorded(slaves, record)
-        for field in recorded:
+        recorded = []  # (field, FMI type)
+        for field in _recorded(slaves, record):
             component, variable = field.split(".", 1)
             kind = slaves[component].variables[variable].type
             _add_once((reals if kind == "Real" else discretes)[component], variable)
+            recorded.append((field, kind))
         for name, slave in slaves.items():  # integers first, then booleans
             discretes[name].sort(key=lambda v, s=slave: s.variables[v].type == "Boolean")
         real_slot = {f"{n}.{v}": j for j, (n, v) in
@@ -247,12 +248,8 @@ class _Bus:
             slave.bind([c.end_variable for c in inputs], sources,
                        reals[name], _slots(real_slot, name, reals[name]),
                        discretes[name], _slots(discrete_slot, name, discretes[name]))
-        self.fields = []
-        for field in recorded:
-            component, variable = field.split(".", 1)
-            kind = slaves[component].variables[variable].type
-            slot = real_slot if kind == "Real" else discrete_slot
-            self.fields.append((field, kind, slot[field]))
+        self.fields = [(field, kind, (real_slot if kind == "Real" else discrete_slot)[field])
+                       for field, kind in recorded]
         self.values = np.zeros(len(real_slot))
         self.discrete = np.zeros(len(discrete_slot), dtype=np.int32)
 
