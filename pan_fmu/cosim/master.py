@@ -21,8 +21,6 @@ from __future__ import annotations
 
 import ctypes
 import math
-import shutil
-import tempfile
 from collections import deque
 from collections.abc import Sequence
 from contextlib import ExitStack
@@ -92,9 +90,7 @@ class _Slave:
             else frozenset(d.name for d in u.dependencies)
             for u in description.outputs
         }
-        folder = Path(tempfile.mkdtemp(prefix=f"pan_fmu_{self.name}_"))
-        stack.callback(shutil.rmtree, folder, ignore_errors=True)
-        archive.extract(component.source, folder)
+        folder = stack.enter_context(archive.unpacked(component.source, f"pan_fmu_{self.name}_"))
         self.fmu = FMU2Slave(guid=description.guid, unzipDirectory=str(folder),
                              modelIdentifier=description.coSimulation.modelIdentifier,
                              instanceName=self.name)
