@@ -31,15 +31,14 @@ from pan_fmu.allocation import EXACT_RTOL, make_allocator
 from pan_fmu.allocation._search import COMPILED
 from pan_fmu.allocation.direct import bodson_lp, min_linf_lp
 from pan_fmu.allocation.qp import Q_WEIGHT, R_WEIGHT, qp44_matrices, unit_scale
+from pan_fmu.vessel import B_VESSEL
 
 #: Table II of the paper, seconds per call (average of 4000 iterations)
 PAPER_TABLE_II = {"pan": 0.5804e-3, "qp": 10.4e-3, "direct": 11.1e-3}
 PAPER_MACHINE = "Intel Core 2 Duo, 64-bit Windows 7, MATLAB R2010a m-files"
 
 #: (55), the supply vessel's control matrix
-VESSEL_B = 1e-3 * np.array(
-    [[13, 13, 0, 0, 0, 0], [0, 0, 11.6, 11.6, 6, 6.7], [0, 0, -4.6, -4.6, 2.7, 2.2]]
-)
+VESSEL_B = B_VESSEL
 
 #: row label -> (allocator name, options)
 METHODS: dict[str, tuple[str, dict]] = {
