@@ -28,13 +28,17 @@ ALGORITHMS = ("gauss-seidel", "jacobi")
 _INTEGERS = {"allocator.status", "allocator.iterations"}
 
 
-def _inputs(connections, outputs: dict, component: str) -> dict:
-    """Keyword inputs of ``component`` from the current outputs of its sources."""
-    return {
-        name: getattr(outputs[source], variable)
-        for (target, name), (source, variable) in connections.items()
-        if target == component
-    }
+def _wiring(connections) -> dict[str, list[tuple[str, str, str]]]:
+    """Component -> its ``(input, source, output)`` links, in the order of ``connections``."""
+    wiring: dict[str, list[tuple[str, str, str]]] = {name: [] for name in ORDER}
+    for (target, name), (source, variable) in connections.items():
+        wiring.setdefault(target, []).append((name, source, variable))
+    return wiring
+
+
+def _inputs(links, outputs: dict) -> dict:
+    """Keyword inputs of a component (its ``links``) from the current outputs of its sources."""
+    return {name: getattr(outputs[source], variable) for name, source, variable in links}
 
 
 def _row(outputs: dict) -> dict[str, float]:
@@ -88,7 +92,7 @@ def simulate_loop(
     if stop_time is not None:
         scenario = scenario.replace(stop_time=float(stop_time))
     blocks = scenario.blocks(allocator, algorithm, **options)
-    connections = scenario.connections
+    wiring = _wiring(scenario.connections)
     h, steps = scenario.step, scenario.steps
     outputs = {name: blocks[name].outputs for name in ORDER}
     first = _row(outputs)
@@ -102,7 +106,7 @@ def simulate_loop(
         previous = dict(outputs)
         for name in ORDER:
             source = outputs if algorithm == "gauss-seidel" else previous
-            outputs[name] = blocks[name].step(t, h, **_inputs(connections, source, name))
+            outputs[name] = blocks[name].step(t, h, **_inputs(wiring[name], source))
         _record(result, k + 1, (k + 1) * h, _row(outputs))
     return result
 
