@@ -94,7 +94,6 @@ class AdaptiveAllocator:
         **options,
     ):
         self.allocator = make_allocator(method, B, umin, umax, **options)
-        self.method = method
         self.n, self.m = self.allocator.n, self.allocator.m
         self.adaptive = bool(adaptive)
         self.estimator = EffectivenessRLS(self.allocator.B, rls, w0)
@@ -106,6 +105,11 @@ class AdaptiveAllocator:
         start = np.zeros(self.m)
         self.history = deque([start] * int(measurement_delay), maxlen=int(measurement_delay))
         self._outputs = AllocatorOutputs(start, self.estimator.w, 0, 0)
+
+    @property
+    def method(self) -> str:
+        """The allocation strategy's registry name."""
+        return self.allocator.name
 
     @property
     def outputs(self) -> AllocatorOutputs:
