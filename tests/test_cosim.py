@@ -268,6 +268,8 @@ def test_libcosim_runs_the_same_ssp_as_jacobi(fmus, tmp_path):
     for name in ours.dtype.names:
         np.testing.assert_allclose(theirs[name], ours[name], rtol=0, atol=1e-12)
     assert np.abs(ours["g2.y"]).max() > 1.0
+    with pytest.raises(ValueError, match="record: name at least one variable"):
+        simulate_libcosim(ssp, record=[])
 
 
 def test_fmpy_simulate_ssp_runs_the_archive_with_its_known_differences(fmus, tmp_path):

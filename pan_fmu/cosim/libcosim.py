@@ -33,8 +33,8 @@ def simulate_libcosim(ssp: str | Path, stop_time: float | None = None,
     stop_time : float, optional
         End of the run (s); default: the SSD's ``DefaultExperiment/@stopTime``.
     record : sequence of str, optional
-        ``"component.variable"`` names of Real, Integer or Boolean variables; default: every
-        output of every component.
+        ``"component.variable"`` names of Real, Integer or Boolean variables, at least one;
+        default: every output of every component.
 
     Returns
     -------
@@ -45,8 +45,8 @@ def simulate_libcosim(ssp: str | Path, stop_time: float | None = None,
     Raises
     ------
     ValueError
-        If the archive is malicious, has no step size or stop time, or ``record`` names an
-        unknown variable.
+        If the archive is malicious, has no step size or stop time, or ``record`` is empty or
+        names an unknown variable.
     RuntimeError
         If libcosim cannot load the system or a step fails.
     """
@@ -80,6 +80,9 @@ def simulate_libcosim(ssp: str | Path, stop_time: float | None = None,
                   if name.startswith(f"{c.name}.")
                   and v.causality == CosimVariableCausality.OUTPUT.value
                   and v.type != CosimVariableType.STRING.value]
+    if not record:
+        raise ValueError("record: name at least one variable (libcosim's time series give the "
+                         "time column)")
     for name in record:
         if name not in variables:
             raise ValueError(f"record: {name!r} is no variable of the system")
