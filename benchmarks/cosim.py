@@ -46,6 +46,10 @@ def _warm() -> None:
 def _timed(engine: str, ssp: str, scenario: str, stop: float,
            algorithm: str) -> tuple[float, float]:
     """Wall and CPU time (s, all threads) of one run, measured in the worker process."""
+    from pan_fmu import teardown
+
+    teardown.guard()  # the worker ends before PythonFMU's native teardown (pan_fmu.teardown)
+    teardown.set_exit_status(0)
     _warm()
     start, cpu = time.perf_counter(), time.process_time()
     if engine == "ours":
