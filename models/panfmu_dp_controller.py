@@ -4,8 +4,6 @@ A thin adapter over :class:`pan_fmu.positioning.DPController`; the gains and the
 are parameters.
 """
 
-from pythonfmu.default_experiment import DefaultExperiment
-
 from pan_fmu import positioning
 from pan_fmu.scenarios import VesselScenario
 from pan_fmu.slave import (
@@ -14,6 +12,7 @@ from pan_fmu.slave import (
     NU_UNITS,
     BlockSlave,
     balance_module_references,
+    scenario_experiment,
 )
 from pan_fmu.slave_tables import declare_reference, reference
 
@@ -29,7 +28,7 @@ class DPController(BlockSlave):
     """Dynamic positioning controller of the supply vessel, as an FMU."""
 
     description = "DP controller V = K_v [J^T K_eta (eta_d - eta) - nu] (57), reference (58)"
-    default_experiment = DefaultExperiment(start_time=0.0, stop_time=557.0, step_size=0.2785)
+    default_experiment = scenario_experiment(SCENARIO)
     block_inputs = ("eta", "nu")
 
     def __init__(self, **kwargs):

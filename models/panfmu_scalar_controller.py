@@ -4,11 +4,9 @@ A thin adapter over :class:`pan_fmu.scalar.ScalarController` with the reference
 :class:`pan_fmu.scalar.SquareWave`; gain, amplitude and period are parameters.
 """
 
-from pythonfmu.default_experiment import DefaultExperiment
-
 from pan_fmu import scalar
 from pan_fmu.scenarios import ScalarScenario
-from pan_fmu.slave import BlockSlave, balance_module_references
+from pan_fmu.slave import BlockSlave, balance_module_references, scenario_experiment
 
 SCENARIO = ScalarScenario()
 
@@ -20,7 +18,7 @@ class ScalarController(BlockSlave):
     """State feedback with feed-forward for the scalar plant, as an FMU."""
 
     description = "Scalar controller v = K (x - r) - A r, square-wave reference r"
-    default_experiment = DefaultExperiment(start_time=0.0, stop_time=500.0, step_size=0.1)
+    default_experiment = scenario_experiment(SCENARIO)
     block_inputs = ("x",)
 
     def __init__(self, **kwargs):

@@ -4,11 +4,9 @@ A thin adapter over :class:`pan_fmu.scalar.ScalarObserver` (exact inversion of t
 model from two measurements of x; the plant's true B W u is never read).
 """
 
-from pythonfmu.default_experiment import DefaultExperiment
-
 from pan_fmu import scalar
 from pan_fmu.scenarios import ScalarScenario
-from pan_fmu.slave import BlockSlave, balance_module_references
+from pan_fmu.slave import BlockSlave, balance_module_references, scenario_experiment
 
 SCENARIO = ScalarScenario()
 
@@ -20,7 +18,7 @@ class ScalarObserver(BlockSlave):
     """Observer of the scalar plant's achieved virtual control, as an FMU."""
 
     description = "Scalar observer: y = B W u over the last step from x (nominal model)"
-    default_experiment = DefaultExperiment(start_time=0.0, stop_time=500.0, step_size=0.1)
+    default_experiment = scenario_experiment(SCENARIO)
     block_inputs = ("x", "u")
 
     def __init__(self, **kwargs):

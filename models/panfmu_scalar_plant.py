@@ -5,11 +5,9 @@ exactly under a zero-order hold of u over each communication step. Outputs x and
 effectiveness w (for plots and checks only; nothing in the control chain may read it).
 """
 
-from pythonfmu.default_experiment import DefaultExperiment
-
 from pan_fmu import scalar
 from pan_fmu.scenarios import ScalarScenario
-from pan_fmu.slave import BlockSlave, balance_module_references
+from pan_fmu.slave import BlockSlave, balance_module_references, scenario_experiment
 from pan_fmu.slave_tables import FAULT_PARAMETERS, declare_faults, fault_schedule
 
 SCENARIO = ScalarScenario()
@@ -24,7 +22,7 @@ class ScalarPlant(BlockSlave):
     """The unstable scalar plant of the paper's section 4.1, as an FMU."""
 
     description = "Unstable scalar plant dx/dt = A x + B W(t) u (Tohidi et al. 2016, 4.1)"
-    default_experiment = DefaultExperiment(start_time=0.0, stop_time=500.0, step_size=0.1)
+    default_experiment = scenario_experiment(SCENARIO)
     block_inputs = ("u",)
 
     def __init__(self, **kwargs):

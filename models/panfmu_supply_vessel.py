@@ -5,11 +5,15 @@ current bias (49)-(50) driven by seeded white noise, fixed-step RK4 inside each 
 step). Outputs eta and nu in bis units and the true effectiveness w (for plots and checks only).
 """
 
-from pythonfmu.default_experiment import DefaultExperiment
-
 from pan_fmu import vessel
 from pan_fmu.scenarios import VesselScenario
-from pan_fmu.slave import ETA_UNITS, NU_UNITS, BlockSlave, balance_module_references
+from pan_fmu.slave import (
+    ETA_UNITS,
+    NU_UNITS,
+    BlockSlave,
+    balance_module_references,
+    scenario_experiment,
+)
 from pan_fmu.slave_tables import FAULT_PARAMETERS, declare_faults, fault_schedule
 
 SCENARIO = VesselScenario()
@@ -24,7 +28,7 @@ class SupplyVessel(BlockSlave):
     """The over-actuated supply vessel of the paper's section 4.2, as an FMU."""
 
     description = "Supply vessel, 3 DOF, 6 thrusters, ocean current (Tohidi et al. 2016, 4.2)"
-    default_experiment = DefaultExperiment(start_time=0.0, stop_time=557.0, step_size=0.2785)
+    default_experiment = scenario_experiment(SCENARIO)
     block_inputs = ("u",)
 
     def __init__(self, **kwargs):

@@ -4,8 +4,6 @@ A thin adapter over :class:`pan_fmu.vessel.VesselObserver` (trapezoidal quadratu
 the nominal M, D and C(nu); the plant's true B W u is never read).
 """
 
-from pythonfmu.default_experiment import DefaultExperiment
-
 from pan_fmu import vessel
 from pan_fmu.scenarios import VesselScenario
 from pan_fmu.slave import (
@@ -14,6 +12,7 @@ from pan_fmu.slave import (
     NU_UNITS,
     BlockSlave,
     balance_module_references,
+    scenario_experiment,
 )
 
 SCENARIO = VesselScenario()
@@ -26,7 +25,7 @@ class VesselObserver(BlockSlave):
     """Observer of the vessel's achieved generalised force, as an FMU."""
 
     description = "Vessel observer: y = generalised force over the last step from nu (48)"
-    default_experiment = DefaultExperiment(start_time=0.0, stop_time=557.0, step_size=0.2785)
+    default_experiment = scenario_experiment(SCENARIO)
     block_inputs = ("eta", "nu", "u")
 
     def __init__(self, **kwargs):

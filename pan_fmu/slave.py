@@ -36,6 +36,7 @@ from xml.etree.ElementTree import Element, SubElement
 
 import numpy as np
 from pythonfmu import Fmi2Slave
+from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real, String
 
@@ -382,3 +383,17 @@ class BlockSlave(Fmi2Slave):
         for parent in (outputs, initial):
             parent[:] = sorted(parent, key=lambda node: int(node.get("index")))
         return structure
+
+
+def scenario_experiment(scenario: Any) -> DefaultExperiment:
+    """The FMU's default experiment: from 0 to the scenario's stop time, its communication step.
+
+    Examples
+    --------
+    >>> from pan_fmu.scenarios import VesselScenario
+    >>> experiment = scenario_experiment(VesselScenario())
+    >>> experiment.stop_time, experiment.step_size
+    (557.0, 0.2785)
+    """
+    return DefaultExperiment(start_time=0.0, stop_time=scenario.stop_time,
+                             step_size=scenario.step)
