@@ -3,12 +3,14 @@
 ``python benchmarks/fmus.py [--steps N]`` builds the FMUs (incrementally, into build/fmus) and
 prints, for each FMU, the median and p99 wall time of one communication step as a master does
 it (setReal of the inputs, doStep, getReal of the outputs) and of the bare ``block.step`` of the
-same library block in the same run, and their ratio (the FMI overhead of PythonFMU + FMPy).
+same library block in the same run, and their ratio (the FMI overhead of PythonFMU + FMPy). The
+inputs are those the block gets in its scenario's closed loop (PAN, Gauss-Seidel), the first
+``--steps`` of them.
 
 The last line times the vessel's Allocator FMU (PAN, RLS with bias, excitation on: its defaults)
 in a fresh host, a Python process that imports FMPy and not ``pan_fmu`` (as ``fmpy.simulate_fmu``
-alone, or a host in another language, would run it: the FMU's own copy of the package, its PAN
-kernel uncompiled), against one PAN ``allocate`` call with a fixed w measured here.
+alone, or a host in another language, would run it: the FMU's own copy of the package, with the
+kernels it carries), against one PAN ``allocate`` call with a fixed w measured here.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from __future__ import annotations
 import argparse
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -23,16 +26,16 @@ import numpy as np
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-#: FMU -> (scenario, block maker, communication step (s), input scale)
+#: FMU -> (scenario, block of the closed loop)
 CASES = {
-    "ScalarPlant": ("scalar", "make_plant", 0.1, 5.0),
-    "ScalarObserver": ("scalar", "make_observer", 0.1, 1.0),
-    "ScalarController": ("scalar", "make_controller", 0.1, 1.0),
-    "Allocator_n1m3": ("scalar", "make_allocator", 0.1, 5.0),
-    "SupplyVessel": ("vessel", "make_plant", 0.2785, 1.0),
-    "VesselObserver": ("vessel", "make_observer", 0.2785, 0.1),
-    "DPController": ("vessel", "make_controller", 0.2785, 0.1),
-    "Allocator_n3m6": ("vessel", "make_allocator", 0.2785, 0.01),
+    "ScalarPlant": ("scalar", "plant"),
+    "ScalarObserver": ("scalar", "observer"),
+    "ScalarController": ("scalar", "controller"),
+    "Allocator_n1m3": ("scalar", "allocator"),
+    "SupplyVessel": ("vessel", "plant"),
+    "VesselObserver": ("vessel", "observer"),
+    "DPController": ("vessel", "controller"),
+    "Allocator_n3m6": ("vessel", "allocator"),
 }
 
 #: run in a fresh interpreter: this file's ``time_fmu`` without importing pan_fmu
@@ -40,8 +43,8 @@ _FRESH_HOST = """
 import sys, numpy as np
 sys.path.insert(0, sys.argv[1])
 from fmus import time_fmu
-inputs = np.random.default_rng(0).uniform(-0.01, 0.01, (int(sys.argv[3]), 6))
-samples = np.array(time_fmu(sys.argv[2], 0.2785, inputs)) * 1e6
+inputs = np.load(sys.argv[3])
+samples = np.array(time_fmu(sys.argv[2], float(sys.argv[4]), inputs)) * 1e6
 assert "pan_fmu" not in sys.modules or "resources" in sys.modules["pan_fmu"].__file__
 print(np.median(samples), np.percentile(samples, 99))
 """
@@ -100,10 +103,20 @@ def input_layout(path) -> list[tuple[str, int]]:
     return [(name, size + 1 if size else 0) for name, size in layout.items()]
 
 
-def fresh_host(path, steps: int) -> tuple[float, float]:
-    """Median and p99 (us) of the vessel Allocator FMU's step in a host without pan_fmu."""
-    proc = subprocess.run([sys.executable, "-c", _FRESH_HOST, str(Path(__file__).parent),
-                           str(path), str(steps)], capture_output=True, text=True, check=True)
+def rows(steps: list[dict], layout: list[tuple[str, int]]) -> np.ndarray:
+    """The recorded inputs of each step as one row in the FMU's input order (``layout``)."""
+    return np.array([np.concatenate([np.ravel(step[name]) for name, _ in layout])
+                     for step in steps])
+
+
+def fresh_host(path, inputs: np.ndarray, h: float) -> tuple[float, float]:
+    """Median and p99 (us) of an FMU's step in a host that has not imported pan_fmu."""
+    with tempfile.TemporaryDirectory() as folder:
+        recorded = Path(folder) / "inputs.npy"
+        np.save(recorded, inputs)
+        proc = subprocess.run([sys.executable, "-c", _FRESH_HOST, str(Path(__file__).parent),
+                               str(path), str(recorded), str(h)],
+                              capture_output=True, text=True, check=True)
     median, p99 = proc.stdout.split()[-2:]
     return float(median), float(p99)
 
@@ -112,28 +125,31 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=2000, help="steps per FMU (default 2000)")
     args = parser.parse_args()
-    from loop import pan_fixed_w  # benchmarks/loop.py, beside this script
+    from loop import loop_inputs, pan_fixed_w  # benchmarks/loop.py, beside this script
 
     from pan_fmu.build import build_all
     from pan_fmu.scenarios import SCENARIOS
 
     fmus = {path.stem: path for path in build_all()}
-    rng = np.random.default_rng(0)
+    scenarios = {name: SCENARIOS[name]() for name in ("scalar", "vessel")}
+    recorded = {name: loop_inputs(scenario) for name, scenario in scenarios.items()}
     print(f"{'FMU':18} {'FMU med us':>11} {'FMU p99 us':>11} {'lib med us':>11} "
           f"{'lib p99 us':>11} {'ratio':>7}")
-    for name, (scenario, maker, h, scale) in CASES.items():
-        model = SCENARIOS[scenario]()
-        block = getattr(model, maker)(*(("pan",) if maker == "make_allocator" else ()))
+    for name, (scenario, role) in CASES.items():
+        model = scenarios[scenario]
+        block = model.blocks("pan")[role]
         layout = input_layout(fmus[name])
-        width = sum(max(size, 1) for _, size in layout)
-        inputs = rng.uniform(-scale, scale, (args.steps, width))
-        fmu_med, fmu_p99 = _stats(time_fmu(fmus[name], h, inputs))
-        lib_med, lib_p99 = _stats(time_block(block, h, inputs, layout))
+        inputs = rows(recorded[scenario][role][: args.steps], layout)
+        fmu_med, fmu_p99 = _stats(time_fmu(fmus[name], model.step, inputs))
+        lib_med, lib_p99 = _stats(time_block(block, model.step, inputs, layout))
         print(f"{name:18} {fmu_med:11.1f} {fmu_p99:11.1f} {lib_med:11.1f} {lib_p99:11.1f} "
               f"{fmu_med / lib_med:7.2f}")
-    demands = list(rng.uniform(-0.01, 0.01, (args.steps, 3)))
-    pan = _stats(pan_fixed_w(SCENARIOS["vessel"](), demands))[0]
-    fresh_med, fresh_p99 = fresh_host(fmus["Allocator_n3m6"], args.steps)
+    vessel = scenarios["vessel"]
+    steps = recorded["vessel"]["allocator"][: args.steps]
+    pan = _stats(pan_fixed_w(vessel, [step["v"] for step in steps]))[0]
+    allocator = fmus["Allocator_n3m6"]
+    fresh_med, fresh_p99 = fresh_host(allocator, rows(steps, input_layout(allocator)),
+                                      vessel.step)
     print(f"\nAllocator_n3m6 in a fresh host (FMPy, no pan_fmu imported): median {fresh_med:.1f} "
           f"us, p99 {fresh_p99:.1f} us; PAN allocate with a fixed w here: {pan:.1f} us; "
           f"ratio {fresh_med / pan:.1f} (goal <= 8)")

@@ -24,24 +24,23 @@ import time
 import numpy as np
 
 from pan_fmu.allocation import make_allocator
-from pan_fmu.allocation._search import COMPILED
+from pan_fmu.compiled import COMPILED
 from pan_fmu.loop import simulate_loop
 from pan_fmu.scenarios import ORDER, SCENARIOS
 
 
 class _Timed:
-    """A block whose ``step`` calls are timed (and, for the allocator, whose v are kept)."""
+    """A block whose ``step`` calls are timed and whose inputs are kept."""
 
-    def __init__(self, block, samples: list, demands: list | None = None):
-        self.block, self.samples, self.demands = block, samples, demands
+    def __init__(self, block, samples: list, inputs: list):
+        self.block, self.samples, self.inputs = block, samples, inputs
 
     @property
     def outputs(self):
         return self.block.outputs
 
     def step(self, t, h, **inputs):
-        if self.demands is not None:
-            self.demands.append(np.array(inputs["v"], dtype=float, ndmin=1))
+        self.inputs.append({name: np.array(value, dtype=float) for name, value in inputs.items()})
         start = time.perf_counter()
         out = self.block.step(t, h, **inputs)
         self.samples.append(time.perf_counter() - start)
@@ -51,16 +50,24 @@ class _Timed:
 class _TimedScenario:
     """The attributes :func:`simulate_loop` reads from a scenario, with timed blocks."""
 
-    def __init__(self, scenario, samples: dict, demands: list):
-        self.scenario, self.samples, self.demands = scenario, samples, demands
+    def __init__(self, scenario, samples: dict, inputs: dict):
+        self.scenario, self.samples, self.inputs = scenario, samples, inputs
         self.connections, self.step, self.steps = (scenario.connections, scenario.step,
                                                    scenario.steps)
 
     def blocks(self, allocator, algorithm, **options):
         blocks = self.scenario.blocks(allocator, algorithm, **options)
-        return {name: _Timed(block, self.samples[name],
-                             self.demands if name == "allocator" else None)
+        return {name: _Timed(block, self.samples[name], self.inputs[name])
                 for name, block in blocks.items()}
+
+
+def loop_inputs(scenario, samples: dict | None = None) -> dict[str, list[dict]]:
+    """The inputs each block of ``scenario``'s closed loop (PAN, Gauss-Seidel) was given, per
+    step; with ``samples`` (block -> list), the wall time of each ``step`` call is appended."""
+    inputs: dict[str, list[dict]] = {block: [] for block in ORDER}
+    samples = {block: [] for block in ORDER} if samples is None else samples
+    simulate_loop(_TimedScenario(scenario, samples, inputs), "pan")
+    return inputs
 
 
 def pan_fixed_w(scenario, demands: list[np.ndarray]) -> list[float]:
@@ -82,8 +89,7 @@ def measure(name: str, repeats: int) -> dict[str, list[float]]:
     samples: dict[str, list[float]] = {block: [] for block in ORDER}
     samples["loop"], samples["pan"] = [], []
     for _ in range(repeats):
-        demands: list[np.ndarray] = []
-        simulate_loop(_TimedScenario(scenario, samples, demands), "pan")
+        demands = [step["v"] for step in loop_inputs(scenario, samples)["allocator"]]
         start = time.process_time()
         simulate_loop(scenario, "pan")
         samples["loop"].append((time.process_time() - start) / scenario.steps)

@@ -27,9 +27,9 @@ import numpy as np
 from scipy.optimize import linprog
 
 from pan_fmu.allocation import EXACT_RTOL, make_allocator
-from pan_fmu.allocation._search import COMPILED
 from pan_fmu.allocation.direct import bodson_lp, min_linf_lp
 from pan_fmu.allocation.qp import Q_WEIGHT, R_WEIGHT, qp44_matrices, unit_scale
+from pan_fmu.compiled import COMPILED
 from pan_fmu.extras import require
 from pan_fmu.plants.vessel import B_VESSEL
 from pan_fmu.tables import markdown_table

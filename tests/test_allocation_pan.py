@@ -11,6 +11,7 @@ import pytest
 from pan_fmu.allocation import _search, make_allocator
 from pan_fmu.allocation.direct import min_linf_lp
 from pan_fmu.allocation.qp import solve_qp44
+from pan_fmu.compiled import COMPILED
 
 SCALAR_B = np.array([[1.0, 1.0, 1.0]])
 VESSEL_B = 1e-3 * np.array(
@@ -117,8 +118,9 @@ def test_stalled_search_finishes_with_the_exact_lp():
 KERNEL_SCRIPT = """
 import json, sys
 import numpy as np
-from pan_fmu.allocation import _search, make_allocator
-assert not _search.COMPILED
+from pan_fmu.allocation import make_allocator
+from pan_fmu.compiled import COMPILED
+assert not COMPILED
 cases = json.loads(sys.stdin.read())
 out = []
 for B, lo, hi, w, v, literal in cases:
@@ -154,7 +156,7 @@ def test_uncompiled_kernel_gives_the_compiled_numbers():
         assert (r.status, r.iterations) == (status, iterations)
         statuses.add(status)
     assert {"exact", "scaled"} <= statuses
-    if _search.COMPILED:
+    if COMPILED:
         assert _search.pan_kernel.signatures  # the in-process path really is compiled
 
 
@@ -200,37 +202,39 @@ def test_qp_allocator_on_either_back_end():
 COPY_SCRIPT = """
 import sys
 sys.path.insert(0, sys.argv[1])
-import numpy as np
 import pan_fmu
-from pan_fmu.allocation import _search, make_allocator
-assert pan_fmu.__file__.startswith(sys.argv[1])
-make_allocator("pan", np.ones((1, 3)), -1.0, 1.0).allocate([2.5])
-stats = _search.pan_kernel.stats
-print(sum(stats.cache_hits.values()), sum(stats.cache_misses.values()))
+from pan_fmu import compiled
+from pan_fmu.fmi.build import kernel_cache
+assert pan_fmu.__file__.startswith(sys.argv[1]) and compiled.COMPILED
+kernel_cache()
+for kernel in compiled.JITTED:
+    if kernel.signatures:
+        print(kernel.py_func.__name__, sum(kernel.stats.cache_hits.values()),
+              sum(kernel.stats.cache_misses.values()))
 """
 
 
-@pytest.mark.skipif(not _search.COMPILED, reason="the kernel runs uncompiled here")
-def test_a_copy_of_the_package_with_the_cache_files_loads_the_compiled_kernel(tmp_path):
-    """What an FMU's resources need so that the kernel is not compiled again in the FMU."""
-    import shutil
+@pytest.mark.skipif(not COMPILED, reason="the kernels run uncompiled here")
+def test_a_copy_of_the_package_with_the_cache_files_loads_the_compiled_kernels(tmp_path):
+    """What an FMU's resources carry so that the kernels are compiled neither on load nor on
+    the first call: a copy of the package with the cache files loads every kernel from them."""
     from pathlib import Path
 
     import pan_fmu
-    from pan_fmu.allocation import kernel_cache_files
+    from pan_fmu.fmi.build import kernel_cache
 
-    files = kernel_cache_files()
-    assert files and all(f.exists() for f in files)
+    files = kernel_cache()
     source = Path(pan_fmu.__file__).parent
-    for path in source.rglob("*.py"):
-        target = tmp_path / "pan_fmu" / path.relative_to(source)
+    copy = tmp_path / "resources" / "pan_fmu"
+    for path in [*source.rglob("*.py"), *files]:
+        target = copy / path.relative_to(source)
         target.parent.mkdir(parents=True, exist_ok=True)
         target.write_bytes(path.read_bytes())  # a new mtime, as when an FMU is unpacked
-    cache = tmp_path / "pan_fmu" / "allocation" / "__pycache__"
-    cache.mkdir()
-    for f in files:
-        shutil.copyfile(f, cache / f.name)
-    proc = subprocess.run([sys.executable, "-c", COPY_SCRIPT, str(tmp_path)], cwd=tmp_path,
-                          capture_output=True, text=True, check=True)
-    hits, misses = map(int, proc.stdout.split())
-    assert (hits, misses) == (1, 0)
+    proc = subprocess.run([sys.executable, "-c", COPY_SCRIPT, str(copy.parent)], cwd=tmp_path,
+                          capture_output=True, text=True, check=True,
+                          env={k: v for k, v in os.environ.items() if k != "PAN_FMU_JIT"})
+    counts = {name: (int(hits), int(misses))
+              for name, hits, misses in map(str.split, proc.stdout.splitlines())}
+    assert {"pan_kernel", "rls_step", "svd_factors", "clipped_answer", "excited",
+            "vessel_rk4"} <= set(counts)
+    assert all(misses == 0 and hits >= 1 for hits, misses in counts.values()), counts

@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from pan_fmu import lapack
 from pan_fmu.adaptation.estimation import max_step_in_box
-from pan_fmu.allocation import lapack
 from pan_fmu.blocks import all_finite, as_scalar, as_vector
 from pan_fmu.loop import simulate_loop
 from pan_fmu.scenarios import VesselScenario

@@ -33,7 +33,7 @@ import importlib.util, json, sys
 import numpy as np
 import pan_fmu
 from pan_fmu.allocation import make_allocator
-from pan_fmu.allocation._search import COMPILED
+from pan_fmu.compiled import COMPILED
 from pan_fmu.allocation.qp import QP_BACKEND
 from pan_fmu.cli import COMMANDS, main
 from pan_fmu.plants.vessel import B_VESSEL

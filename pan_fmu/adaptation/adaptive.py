@@ -131,10 +131,8 @@ class AdaptiveAllocator:
         result = self.allocator.allocate(v, w_hat)
         u = result.u
         if self.excitation.enabled and result.status != "invalid-input":
-            # the null space of B diag(w_hat) the allocator has just used, not looked up again;
-            # clipped: u + d may pass a bound by the rounding of the sum, never further
-            u = np.clip(u + self.excitation(t + h, u, self.allocator.last_factorisation.null),
-                        self.allocator.umin, self.allocator.umax)
+            # along the null space of B diag(w_hat) the allocator has just used
+            u, _ = self.excitation.excite(t + h, u, self.allocator.last_factorisation.null)
         self.history.append(u)
         self._outputs = AllocatorOutputs(u, w_hat, STATUS_CODES[result.status], result.iterations)
         return self._outputs

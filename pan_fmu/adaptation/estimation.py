@@ -23,13 +23,12 @@ paper's "increasing the persistent excitation (PE) degree of signals" (Figures 1
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from pan_fmu.allocation import lapack
 from pan_fmu.blocks import all_finite, as_positive, as_scalar, as_vector
+from pan_fmu.compiled import eigh, jit, solve
 from pan_fmu.plants.faults import check_effectiveness
 
 __all__ = ["RLSSettings", "EffectivenessRLS", "NullSpaceExcitation", "max_step_in_box"]
@@ -141,6 +140,10 @@ class EffectivenessRLS:
         self._phi = np.hstack([np.zeros((self.n, self.m)), np.eye(self.n)[:, : self.size - self.m]])
         self._forgetting_I = self.settings.forgetting * np.eye(self.n)
         self._drift = self.settings.bias_drift * np.eye(self.size - self.m)
+        s = self.settings
+        self._tuning = (self.scale, float(s.forgetting), self._forgetting_I, self._drift,
+                        float(s.p0), float(s.p_min), float(s.p_max), float(s.jump_threshold),
+                        float(s.jump_floor), int(s.jump_steps), float(s.min_regressor))
 
     @property
     def w(self) -> np.ndarray:
@@ -170,51 +173,59 @@ class EffectivenessRLS:
         """Take one measurement y of the force produced by u; return the new estimate of w.
 
         A non-finite ``u`` or ``y``, or a u with ||B diag(u)|| <= ``min_regressor``, is skipped
-        (the estimate is kept).
+        (the estimate is kept). The arithmetic is :func:`rls_step`.
         """
-        u = np.asarray(u, dtype=float).reshape(self.m)
-        y = np.asarray(y, dtype=float).reshape(self.n)
-        s = self.settings
+        u = np.ascontiguousarray(u, dtype=float).reshape(self.m)
+        y = np.ascontiguousarray(y, dtype=float).reshape(self.n)
         if not (all_finite(u) and all_finite(y)):
             return self.w
-        phi = self.regressor(u)
-        if self.scale * _norm(phi[:, : self.m]) <= s.min_regressor:  # B diag(u) / max|B|
-            return self.w
-        error = y / self.scale - phi @ self.theta
-        self._detect_jump(self.scale * error, y)
-        PphiT = self.P @ phi.T
-        gain = lapack.solve(self._forgetting_I + phi @ PphiT, PphiT.T).T
-        self.theta = self.theta + gain @ error
-        self.theta[: self.m] = _clip(self.theta[: self.m], 0.0, 1.0)
-        P = (self.P - gain @ PphiT.T) / s.forgetting
-        P[self.m :, self.m :] += self._drift
-        self.P = self._bounded(P)
+        self.theta, self.P, self.jump_count, reset = rls_step(
+            self.theta, self.P, self._phi, self._Bs, u, y, *self._tuning, self.jump_count)
+        self.resets += reset
         return self.w
 
-    def _detect_jump(self, error: np.ndarray, y: np.ndarray) -> None:
-        s = self.settings
-        jump = _norm(error) > s.jump_threshold * _norm(y) + s.jump_floor
-        self.jump_count = self.jump_count + 1 if jump else 0
-        if s.jump_steps and self.jump_count >= s.jump_steps:
-            self.reset_covariance()
 
-    def _bounded(self, P: np.ndarray) -> np.ndarray:
-        values, vectors = lapack.eigh(0.5 * (P + P.T))
-        clipped = _clip(values, self.settings.p_min, self.settings.p_max)
-        return (vectors * clipped) @ vectors.T
+@jit
+def rls_step(theta, P, phi0, Bs, u, y, scale, forgetting, forgetting_I, drift, p0, p_min, p_max,
+             jump_threshold, jump_floor, jump_steps, min_regressor, jump_count):
+    """One RLS update of ``theta = [w, d]`` and ``P``: ``(theta, P, jump_count, reset)``.
+
+    The regressor is ``phi = [B diag(u), I] / max|B|`` (``phi0`` holds its constant identity
+    block, ``Bs`` the scaled B); the error ``y / max|B| - phi theta``. A step whose error passes
+    the jump test counts; ``jump_steps`` of them in a row reset P to ``p0 I`` before the update
+    (``reset`` True). Then, with ``S = lambda I + phi P phi^T`` and ``K = P phi^T S^-1``:
+    ``theta <- theta + K e`` with w projected onto [0, 1], ``P <- (P - K phi P) / lambda`` plus
+    the drift on the d block, its eigenvalues clipped to ``[p_min, p_max]``. A regressor with
+    ``||B diag(u)|| <= min_regressor`` changes nothing. Compiled with the kernels
+    (:mod:`pan_fmu.compiled`).
+    """
+    m = Bs.shape[1]
+    phi = phi0.copy()
+    phi[:, :m] = Bs * u
+    drive = phi[:, :m].ravel()  # B diag(u) / max|B|
+    if scale * np.sqrt(drive.dot(drive)) <= min_regressor:
+        return theta, P, jump_count, False
+    error = y / scale - phi.dot(theta)
+    force_error = scale * error
+    jump = (np.sqrt(force_error.dot(force_error))
+            > jump_threshold * np.sqrt(y.dot(y)) + jump_floor)
+    jump_count = jump_count + 1 if jump else 0
+    reset = jump_steps > 0 and jump_count >= jump_steps
+    if reset:
+        P = p0 * np.eye(P.shape[0])
+        jump_count = 0
+    PphiT = P.dot(phi.T)
+    gain = solve(forgetting_I + phi.dot(PphiT), PphiT.T).T
+    theta = theta + gain.dot(error)
+    theta[:m] = np.minimum(np.maximum(theta[:m], 0.0), 1.0)
+    P = (P - gain.dot(PphiT.T)) / forgetting
+    P[m:, m:] += drift
+    values, vectors = eigh(0.5 * (P + P.T))
+    P = (vectors * np.minimum(np.maximum(values, p_min), p_max)).dot(vectors.T)
+    return theta, P, jump_count, reset
 
 
-def _norm(x: np.ndarray) -> float:
-    """``np.linalg.norm(x)`` (2-norm, Frobenius for a matrix), the same sum, without its checks."""
-    flat = x.ravel()
-    return math.sqrt(flat.dot(flat))
-
-
-def _clip(x: np.ndarray, lo: float, hi: float) -> np.ndarray:
-    """``np.clip(x, lo, hi)`` for scalar bounds, the same values at a fraction of its cost."""
-    return np.minimum(np.maximum(x, lo), hi)
-
-
+@jit
 def max_step_in_box(u: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:
     """The largest alpha in [0, 1] with lo <= u + alpha d <= hi (u itself inside the box).
 
@@ -224,12 +235,25 @@ def max_step_in_box(u: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray
     0.5
     """
     alpha = 1.0
-    for u_j, d_j, lo_j, hi_j in zip(u.tolist(), d.tolist(), lo.tolist(), hi.tolist(), strict=True):
-        if d_j > 0.0:
-            alpha = min(alpha, (hi_j - u_j) / d_j)
-        elif d_j < 0.0:
-            alpha = min(alpha, (lo_j - u_j) / d_j)
+    for j in range(u.size):
+        if d[j] > 0.0:
+            alpha = min(alpha, (hi[j] - u[j]) / d[j])
+        elif d[j] < 0.0:
+            alpha = min(alpha, (lo[j] - u[j]) / d[j])
     return min(max(alpha, 0.0), 1.0)
+
+
+@jit
+def excited(u: np.ndarray, null: np.ndarray, signal: np.ndarray, lo: np.ndarray,
+            hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(u + d, d)``: ``d = alpha N N^T s`` scaled into the box, ``u + d`` clipped to it.
+
+    The clip only removes the rounding of the sum: ``u + d`` may pass a bound by it, never
+    further. Compiled with the kernels (:mod:`pan_fmu.compiled`).
+    """
+    raw = null @ (null.T @ signal)
+    d = max_step_in_box(u, raw, lo, hi) * raw
+    return np.minimum(np.maximum(u + d, lo), hi), d
 
 
 class NullSpaceExcitation:
@@ -290,7 +314,10 @@ class NullSpaceExcitation:
 
         B diag(w_hat) d = 0 and umin <= u + d <= umax (for u within the box).
         """
+        return self.excite(t, u, null)[1]
+
+    def excite(self, t: float, u: np.ndarray, null: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(u + d, d)`` with d as :meth:`__call__`, ``u + d`` clipped exactly into the box."""
         if not self.enabled or null.shape[1] == 0:
-            return np.zeros(self.m)
-        raw = null @ (null.T @ self.signal(t))
-        return max_step_in_box(u, raw, self.umin, self.umax) * raw
+            return u, np.zeros(self.m)
+        return excited(u, null, self.signal(t), self.umin, self.umax)

@@ -26,6 +26,8 @@ Examples
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from pan_fmu.adaptation.adaptive import AdaptiveAllocator
@@ -62,12 +64,12 @@ class MeasurementGate:
 
     def verdict(self, u, y) -> str | None:
         """``"silent"``, ``"implausible"`` or None (y is a measurement to learn from)."""
-        y = np.asarray(y, dtype=float)
-        if not np.isfinite(y).all():
+        values = np.asarray(y, dtype=float).ravel().tolist()  # a few floats: Python is faster
+        if not all(map(math.isfinite, values)):
             return None  # the estimator skips it itself
-        if not y.any():
+        if not any(values):
             return "silent" if (self.B * np.asarray(u, dtype=float)).any() else None
-        return "implausible" if np.max(np.abs(y)) > self.bound else None
+        return "implausible" if max(map(abs, values)) > self.bound else None
 
 
 class GuardedAllocator(AdaptiveAllocator):

@@ -18,7 +18,6 @@ Examples
 
 from __future__ import annotations
 
-from ._search import kernel_cache_files
 from .base import (
     EXACT_RTOL,
     STATUS_CODES,
@@ -79,6 +78,5 @@ __all__ = [
     "Allocator",
     "Factorisation",
     "factorise",
-    "kernel_cache_files",
     "make_allocator",
 ]

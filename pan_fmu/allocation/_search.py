@@ -1,16 +1,8 @@
 """PAN's normalised search, equations (11)-(43), as one kernel.
 
-The kernel is plain Python over NumPy arrays. When numba is installed it is compiled (``njit``,
-cached on disk next to this file; the first call in a fresh location compiles, some seconds);
-where numba is absent, with ``PAN_FMU_JIT=0`` in the environment before the import, or with
-numba's own ``NUMBA_DISABLE_JIT=1``, the same source runs uncompiled and gives the same numbers,
-only slower (about 0.1 ms per call on the vessel instead of a few microseconds).
-
-The copy of this package inside an FMU (``<fmu>/resources/pan_fmu``) runs uncompiled unless
-``PAN_FMU_JIT=1`` is set: a host unpacks an FMU into a fresh folder each time, where the kernel
-would be compiled again (about 6 s) on every load, for a run that costs 0.1 ms per step
-uncompiled. A host that has imported the installed ``pan_fmu`` first (our master, the campaign
-workers) runs the FMUs on its own, compiled kernel.
+The kernel is compiled by numba where it is installed and runs uncompiled otherwise, the same
+source giving the same numbers (:mod:`pan_fmu.compiled`; uncompiled it costs about 0.1 ms per call
+on the vessel instead of a few microseconds).
 
 Geometry (the paper's notation around (23)-(31) is loose; this is its intent). Every ``u`` with
 ``B_f u = v`` is ``u_p + N_f z`` (equations (12)-(15)). The normalised signal of actuator ``q`` is
@@ -38,34 +30,9 @@ demand (tested against an LP oracle); the literal variant stays selectable.
 
 from __future__ import annotations
 
-import os
-from pathlib import Path
-
 import numpy as np
 
-#: the compiled functions (numba dispatchers), for :func:`kernel_cache_files`
-_JITTED: list = []
-
-#: "0" inside an FMU's resources, "1" elsewhere (see the module docstring)
-_JIT_DEFAULT = "0" if Path(__file__).resolve().parents[2].name == "resources" else "1"
-
-try:
-    if os.environ.get("PAN_FMU_JIT", _JIT_DEFAULT) == "0":
-        raise ImportError("PAN_FMU_JIT=0: the kernel runs uncompiled")
-    from numba import njit as _njit
-
-    def _jit(func):
-        dispatcher = _njit(cache=True, nogil=True)(func)
-        _JITTED.append(dispatcher)
-        return dispatcher
-
-    COMPILED = True
-except ImportError:
-
-    def _jit(func):
-        return func
-
-    COMPILED = False
+from pan_fmu.compiled import jit as _jit
 
 #: kernel outcome codes
 EXACT, SCALED, SINGULAR, STALLED, NOT_IN_RANGE, INVALID = 0, 1, 2, 3, 4, 5
@@ -488,29 +455,3 @@ def pan_kernel(v, Bf, P, N, lo, hi, literal, max_steps, u, achieved, work):
         u[q] = min(max(u[q], lo[q]), hi[q]) if np.isfinite(u[q]) else min(max(0.0, lo[q]), hi[q])
     _matvec(Bf, u, achieved, 1.0, 0.0)
     return code, steps
-
-
-def kernel_cache_files() -> list[Path]:
-    """Compile the kernel (one warm-up call) and return its numba cache files.
-
-    numba checks a cached kernel against its source by content hash, so a copy of this package
-    (an FMU's ``resources/pan_fmu``) that carries these files in ``allocation/__pycache__/``
-    loads the compiled kernel in a fraction of a second instead of compiling it. Empty when the
-    kernel runs uncompiled or numba caches elsewhere (``NUMBA_CACHE_DIR``).
-
-    Returns
-    -------
-    list of pathlib.Path
-    """
-    if not COMPILED:
-        return []
-    m = 3
-    N = np.ascontiguousarray(np.linalg.svd(np.ones((1, m)))[2][1:].T)
-    pan_kernel(np.array([2.5]), np.ones((1, m)), np.full((m, 1), 1.0 / m), N, -np.ones(m),
-               np.ones(m), False, 20, np.empty(m), np.empty(1), np.empty(workspace_size(1, m)))
-    cache = Path(__file__).parent / "__pycache__"
-    files = []
-    for dispatcher in _JITTED:
-        code = dispatcher.py_func.__code__
-        files += sorted(cache.glob(f"_search.{code.co_name}-{code.co_firstlineno}.*"))
-    return files

@@ -17,7 +17,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import lapack
+from pan_fmu.compiled import jit, svd
 
 #: status name -> the Integer an FMU reports
 STATUS_CODES: dict[str, int] = {"exact": 0, "scaled": 1, "fallback": 2, "invalid-input": 3}
@@ -100,12 +100,21 @@ def factorise(Bf: np.ndarray) -> Factorisation:
     >>> f.rank, f.null.shape
     (1, (3, 2))
     """
-    U, S, Vt = lapack.svd(Bf)
-    tol = RANK_RTOL * S[0] if S.size and S[0] > 0.0 else np.inf
-    rank = int(np.count_nonzero(S > tol))
+    pinv, null, rank = svd_factors(Bf)
+    return Factorisation(Bf=Bf, pinv=pinv, null=null, rank=int(rank))
+
+
+@jit
+def svd_factors(Bf):
+    """``(pinv, null, rank)`` of ``Bf`` from one full SVD (compiled with the kernels)."""
+    U, S, Vt = svd(Bf)
+    tol = np.inf
+    if S.size > 0 and S[0] > 0.0:
+        tol = RANK_RTOL * S[0]
+    rank = np.count_nonzero(S > tol)
     pinv = (Vt[:rank].T / S[:rank]) @ U[:, :rank].T
     null = np.ascontiguousarray(Vt[rank:].T)
-    return Factorisation(Bf=Bf, pinv=pinv, null=null, rank=rank)
+    return pinv, null, rank
 
 
 def box_origin(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -450,6 +459,22 @@ def is_scaled_down(v: np.ndarray, achieved: np.ndarray, effect: np.ndarray) -> b
     return bool(0.0 <= alpha < 1.0 and np.max(np.abs(a - alpha * d)) <= EXACT_RTOL)
 
 
+@jit
+def clipped_answer(u, Bf, lo, hi, v):
+    """``u`` put into the box and its residual judged: ``(u, achieved, finite, exact)``.
+
+    A NaN or Inf in ``u`` (``finite`` False) gives the point of the box nearest to zero; ``u``
+    is clipped into ``[lo, hi]`` exactly; ``achieved = Bf u``; ``exact`` as
+    :func:`exact_status`. Compiled with the kernels (:mod:`pan_fmu.compiled`).
+    """
+    finite = np.isfinite(u).all()
+    u = np.minimum(np.maximum(u if finite else np.zeros_like(u), lo), hi)
+    achieved = Bf.dot(u)
+    errors = np.abs(achieved - v)
+    exact = not np.isnan(errors.sum()) and errors.max() <= EXACT_RTOL * np.abs(v).max()
+    return u, achieved, finite, exact
+
+
 def verified(u: np.ndarray, status: str, Bf: np.ndarray, lo: np.ndarray, hi: np.ndarray,
              v: np.ndarray) -> tuple[np.ndarray, np.ndarray, str]:
     """Return ``(u, achieved, status)`` with ``u`` in the box and the status it has earned.
@@ -468,14 +493,11 @@ def verified(u: np.ndarray, status: str, Bf: np.ndarray, lo: np.ndarray, hi: np.
     >>> verified(np.array([1.0, 2.0]), "exact", Bf, -np.ones(2), np.ones(2), np.array([3.0]))[2]
     'fallback'
     """
-    if not np.isfinite(u).all():
-        u, status = np.clip(0.0, lo, hi), "fallback"
-    u = np.minimum(np.maximum(u, lo), hi)
-    achieved = Bf.dot(u)
+    u, achieved, finite, exact = clipped_answer(np.ascontiguousarray(u, dtype=float), Bf, lo, hi, v)
     if status == "invalid-input":
         return u, achieved, status
-    if exact_status(v, achieved) == "exact":
+    if exact:
         return u, achieved, "exact"
-    if status == "scaled" and is_scaled_down(v, achieved, Bf @ box_origin(lo, hi)):
+    if finite and status == "scaled" and is_scaled_down(v, achieved, Bf @ box_origin(lo, hi)):
         return u, achieved, "scaled"
     return u, achieved, "fallback"

@@ -27,7 +27,8 @@ from pathlib import Path
 
 from pythonfmu.builder import FmuBuilder
 
-__all__ = ["build_fmu", "compile_front", "package_files", "PACKAGE_DIR", "FRONT_SOURCE"]
+__all__ = ["build_fmu", "compile_front", "kernel_cache", "package_files", "PACKAGE_DIR",
+           "FRONT_SOURCE"]
 
 #: the ``pan_fmu`` package, whose Python sources travel in every FMU's resources
 PACKAGE_DIR = Path(__file__).resolve().parent.parent
@@ -41,6 +42,27 @@ PYTHON_RECORD = "pan_fmu_python.txt"
 def package_files() -> list[Path]:
     """The Python sources of ``pan_fmu`` that an FMU carries, in a stable order."""
     return sorted(PACKAGE_DIR.rglob("*.py"))
+
+
+def kernel_cache() -> list[Path]:
+    """Compile the kernels for the argument types the FMUs call them with; their cache files.
+
+    Runs a few steps of both scenarios' closed loops (every kernel, with the types a slave
+    passes) and returns :func:`pan_fmu.compiled.cache_files`: shipped in an FMU, they let its
+    copy of the package load the compiled kernels instead of running them uncompiled. Empty
+    without numba.
+    """
+    from pan_fmu import compiled
+
+    if not compiled.COMPILED:
+        return []
+    from pan_fmu.loop import simulate_loop
+    from pan_fmu.scenarios import SCENARIOS
+
+    for scenario in (SCENARIOS["scalar"](), SCENARIOS["vessel"]()):
+        for method in ("pan", "qp"):
+            simulate_loop(scenario, method, stop_time=5 * scenario.step)
+    return compiled.cache_files()
 
 
 def _stage_package(dest: Path) -> Path:
@@ -103,22 +125,27 @@ def compile_front(dest: Path) -> Path | None:
     return output
 
 
-def _install_front(fmu: Path, front: Path) -> None:
-    """Make ``front`` the FMU's Linux binary, PythonFMU's binary shipped beside it."""
-    with zipfile.ZipFile(fmu) as source:
-        identifier = fmu.stem
-        binary = f"binaries/linux64/{identifier}.so"
-        rebuilt = fmu.with_suffix(".tmp")
-        with zipfile.ZipFile(rebuilt, "w", zipfile.ZIP_DEFLATED) as target:
-            for item in source.infolist():
-                data = source.read(item)
-                name = f"binaries/linux64/{INNER_BINARY}" if item.filename == binary else None
-                target.writestr(name or item.filename, data)
+def _repack(fmu: Path, front: Path | None, cache: list[Path]) -> None:
+    """Make ``front`` the FMU's Linux binary (PythonFMU's shipped beside it) and add the kernel
+    ``cache`` to its copy of the package (PythonFMU's packing leaves ``__pycache__`` out)."""
+    identifier = fmu.stem
+    binary = f"binaries/linux64/{identifier}.so"
+    rebuilt = fmu.with_suffix(".tmp")
+    packing = zipfile.ZipFile(rebuilt, "w", zipfile.ZIP_DEFLATED)
+    with zipfile.ZipFile(fmu) as source, packing as target:
+        for item in source.infolist():
+            data = source.read(item)
+            inner = front is not None and item.filename == binary
+            target.writestr(f"binaries/linux64/{INNER_BINARY}" if inner else item.filename, data)
+        if front is not None:
             target.write(front, binary)
+        for path in cache:
+            target.write(path, f"resources/pan_fmu/{path.relative_to(PACKAGE_DIR).as_posix()}")
     rebuilt.replace(fmu)
 
 
-def build_fmu(script: Path, out_dir: Path, front: Path | None = None) -> Path:
+def build_fmu(script: Path, out_dir: Path, front: Path | None = None,
+              cache: list[Path] | None = None) -> Path:
     """Build one FMU from a slave script.
 
     Parameters
@@ -129,6 +156,8 @@ def build_fmu(script: Path, out_dir: Path, front: Path | None = None) -> Path:
         Folder that receives ``<ModelName>.fmu``.
     front : pathlib.Path, optional
         The compiled native front (:func:`compile_front`); None keeps PythonFMU's binary.
+    cache : list of pathlib.Path, optional
+        The kernels' cache files to ship (:func:`kernel_cache`); default: computed here.
 
     Returns
     -------
@@ -150,8 +179,7 @@ def build_fmu(script: Path, out_dir: Path, front: Path | None = None) -> Path:
         fmu = FmuBuilder.build_FMU(script, dest=out_dir, project_files=[package, record],
                                    canGetAndSetFMUstate=True, canSerializeFMUstate=True)
     fmu = Path(fmu)
-    if front is not None:
-        _install_front(fmu, front)
+    _repack(fmu, front, kernel_cache() if cache is None else cache)
     problems = validate_fmu(str(fmu))
     if problems:
         raise RuntimeError(f"{fmu.name} is not valid: " + "; ".join(problems))

@@ -31,6 +31,7 @@ from typing import NamedTuple
 import numpy as np
 
 from pan_fmu.blocks import as_positive, as_scalar, as_step, as_vector
+from pan_fmu.compiled import jit
 from pan_fmu.plants.faults import FaultSchedule, vessel_faults
 from pan_fmu.plants.scalar import ObserverOutputs
 
@@ -107,12 +108,14 @@ class BisScaling:
         return self.nu * nu
 
 
+@jit
 def rotation(psi: float) -> np.ndarray:
     """J(eta) of (54): body-fixed to earth-fixed rotation by the yaw angle psi."""
     c, s = np.cos(psi), np.sin(psi)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
+@jit
 def coriolis(M: np.ndarray, nu: np.ndarray) -> np.ndarray:
     """C(nu) of (52), the skew-symmetric Coriolis-centripetal matrix of the inertia M.
 
@@ -122,6 +125,28 @@ def coriolis(M: np.ndarray, nu: np.ndarray) -> np.ndarray:
     a = M[1, 1] * nu[1] + M[1, 2] * nu[2]
     b = M[0, 0] * nu[0]
     return np.array([[0.0, 0.0, -a], [0.0, 0.0, b], [a, -b, 0.0]])
+
+
+@jit
+def vessel_derivative(state, force, q, M, M_inv, D, k_b, bias_rate, bias_gain):
+    """Right-hand side of (48)-(49) in bis time, for the thrust force B W u and noise q."""
+    nu, b = state[3:6], state[6:9]
+    J = rotation(state[2])
+    rhs = force + k_b * (J.T @ b) - coriolis(M, nu) @ nu - D @ nu
+    return np.concatenate((J @ nu, M_inv @ rhs, -bias_rate * b + bias_gain * q))
+
+
+@jit
+def vessel_rk4(state, dt, steps, force, q, M, M_inv, D, k_b, bias_rate, bias_gain):
+    """``steps`` classical Runge-Kutta steps of length ``dt`` of (48)-(49), u and q held."""
+    args = (force, q, M, M_inv, D, k_b, bias_rate, bias_gain)
+    for _ in range(steps):
+        k1 = vessel_derivative(state, *args)
+        k2 = vessel_derivative(state + 0.5 * dt * k1, *args)
+        k3 = vessel_derivative(state + 0.5 * dt * k2, *args)
+        k4 = vessel_derivative(state + dt * k3, *args)
+        state = state + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return state
 
 
 class VesselOutputs(NamedTuple):
@@ -208,6 +233,7 @@ class SupplyVessel:
         self.seed = int(seed)
         self.rng = np.random.default_rng(self.seed)
         self.state = np.concatenate([as_vector("eta0", eta0, 3), as_vector("nu0", nu0, 3), [0] * 3])
+        self._model = (self.M, self.M_inv, self.D, self.k_b, self.bias_rate, self.bias_gain)
         self.t = 0.0
 
     @property
@@ -232,10 +258,7 @@ class SupplyVessel:
 
     def derivative(self, state: np.ndarray, force: np.ndarray, q: np.ndarray) -> np.ndarray:
         """Right-hand side of (48)-(49) in bis time, for the thrust force B W u and noise q."""
-        nu, b = state[3:6], state[6:9]
-        J = rotation(state[2])
-        rhs = force + self.k_b * (J.T @ b) - coriolis(self.M, nu) @ nu - self.D @ nu
-        return np.concatenate([J @ nu, self.M_inv @ rhs, -self.bias_rate * b + self.bias_gain * q])
+        return vessel_derivative(state, force, q, *self._model)
 
     def step(self, t: float, h: float, u) -> VesselOutputs:
         """Hold ``u`` over ``[t, t + h]`` (s) and return the outputs at ``t + h``."""
@@ -247,19 +270,9 @@ class SupplyVessel:
         for start, length in self.faults.substeps(t, h):
             force = self.B @ self.faults.applied(start, u)
             dt = length / self.scaling.time / self.substeps
-            for _ in range(self.substeps):
-                state = _rk4(self.derivative, state, dt, force, q)
+            state = vessel_rk4(state, dt, self.substeps, force, q, *self._model)
         self.state, self.t = state, t + h
         return self.outputs
-
-
-def _rk4(f, state: np.ndarray, dt: float, *args) -> np.ndarray:
-    """One classical Runge-Kutta step of dstate/dt = f(state, *args)."""
-    k1 = f(state, *args)
-    k2 = f(state + 0.5 * dt * k1, *args)
-    k3 = f(state + 0.5 * dt * k2, *args)
-    k4 = f(state + dt * k3, *args)
-    return state + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
 def _square(name: str, value) -> np.ndarray:

@@ -1,0 +1,94 @@
+"""The compiled kernels of the closed loop: numba when present, the same source otherwise.
+
+The numerics that run on every communication step (PAN's search, the check of every
+allocator's answer, the factorisation of ``B diag(w)``, the RLS update, the null-space
+excitation, the vessel's RK4) are written once, as functions of NumPy arrays and floats, and
+decorated with :func:`jit`. When numba is installed they are compiled (``njit``, cached on disk
+in the ``__pycache__`` folder next to their module; the first call in a fresh location compiles,
+some seconds per kernel). Where numba is absent, with ``PAN_FMU_JIT=0`` in the environment before
+the import, or with numba's own ``NUMBA_DISABLE_JIT=1``, the same source runs uncompiled and
+gives the same numbers, only slower.
+
+Inside an FMU (the copy of this package in ``<fmu>/resources/pan_fmu``) the kernels are compiled
+only if the FMU carries their cache files (:func:`cache_files`, shipped by the build): numba then
+loads them in a fraction of a second, where compiling them again on every load would take tens of
+seconds. The cache is valid for the numba, Python and CPU that built the FMU; elsewhere numba
+compiles the kernels once on their first call (``PAN_FMU_JIT=0`` avoids it). Without cache files
+the FMU runs the kernels uncompiled unless ``PAN_FMU_JIT=1`` is set. A host that has imported the
+installed ``pan_fmu`` first (our master, the campaign workers) runs the FMUs on its own, compiled
+kernels.
+
+Linear algebra inside a kernel goes through :data:`eigh`, :data:`svd` and :data:`solve`: numba's
+``np.linalg`` when compiled, :mod:`pan_fmu.lapack` (NumPy's gufuncs without their
+wrappers) when not; both call the same LAPACK drivers (``syevd``, ``gesdd``, ``gesv``).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from pan_fmu import lapack
+
+__all__ = ["COMPILED", "jit", "cache_files", "eigh", "svd", "solve"]
+
+PACKAGE = Path(__file__).resolve().parent
+
+#: the compiled functions (numba dispatchers), for :func:`cache_files`
+JITTED: list = []
+
+
+def _jit_default() -> str:
+    """"1", or "0" inside an FMU's resources that carry no kernel cache (module docstring)."""
+    if PACKAGE.parent.name != "resources":
+        return "1"
+    return "1" if any(PACKAGE.glob("**/__pycache__/*.nbi")) else "0"
+
+
+try:
+    if (os.environ.get("PAN_FMU_JIT") or _jit_default()) == "0":
+        raise ImportError("PAN_FMU_JIT=0: the kernels run uncompiled")
+    from numba import njit as _njit
+
+    def jit(func: Callable) -> Callable:
+        """Compile ``func`` with numba (cached on disk), or return it as it is without numba."""
+        dispatcher = _njit(cache=True, nogil=True)(func)
+        JITTED.append(dispatcher)
+        return dispatcher
+
+    COMPILED = True
+    eigh, svd, solve = np.linalg.eigh, np.linalg.svd, np.linalg.solve
+except ImportError:
+
+    def jit(func: Callable) -> Callable:
+        """Compile ``func`` with numba (cached on disk), or return it as it is without numba."""
+        return func
+
+    COMPILED = False
+    eigh, svd, solve = lapack.eigh, lapack.svd, lapack.solve
+
+
+def cache_files() -> list[Path]:
+    """The numba cache files of every kernel compiled in this process so far.
+
+    A copy of this package (an FMU's ``resources/pan_fmu``) that carries them in the same
+    ``__pycache__`` folders loads the compiled kernels instead of compiling them: numba checks a
+    cached kernel against its source by content hash, not by the file's time. Empty when the
+    kernels run uncompiled or numba caches elsewhere (``NUMBA_CACHE_DIR``).
+
+    Returns
+    -------
+    list of pathlib.Path
+    """
+    files = []
+    for dispatcher in JITTED:
+        if not dispatcher.signatures:
+            continue
+        code = dispatcher.py_func.__code__
+        source = Path(code.co_filename)
+        pattern = f"{source.stem}.{code.co_name}-{code.co_firstlineno}.*"
+        files += sorted((source.parent / "__pycache__").glob(pattern))
+    return files
