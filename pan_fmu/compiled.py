@@ -51,7 +51,11 @@ def _jit_default() -> str:
 try:
     if (os.environ.get("PAN_FMU_JIT") or _jit_default()) == "0":
         raise ImportError("PAN_FMU_JIT=0: the kernels run uncompiled")
+    from numba import config as _numba_config
     from numba import njit as _njit
+
+    if _numba_config.DISABLE_JIT:
+        raise ImportError("NUMBA_DISABLE_JIT=1: the kernels run uncompiled")
 
     def jit(func: Callable) -> Callable:
         """Compile ``func`` with numba (cached on disk), or return it as it is without numba."""

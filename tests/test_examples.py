@@ -6,14 +6,12 @@ leaves it, writes files only under DIR if it writes any (``--out`` is passed to 
 whose source declares it), prints what it shows and exits with status 0. Data files in
 examples/ (campaign configurations...) are not scripts and are not run here.
 
-The scripts run with numba's ``NUMBA_DISABLE_JIT=1``: PAN's kernel runs uncompiled (the same
-numbers, see :mod:`pan_fmu.allocation._search`), so that an FMU unpacked in a fresh folder does
-not spend its first call (up to a minute on a busy machine) compiling it.
+The scripts run with the user's environment: the installed package runs its compiled kernels,
+and the FMUs load the kernels' cache they carry (:mod:`pan_fmu.compiled`).
 """
 
 from __future__ import annotations
 
-import os
 import re
 import subprocess
 import sys
@@ -106,8 +104,7 @@ def test_example_runs(script, tmp_path):
     argv = [sys.executable, str(script), "--stop-time", STOP_TIME]
     if '"--out"' in script.read_text(encoding="utf-8"):
         argv += ["--out", str(tmp_path)]
-    process = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=300,
-                             env={**os.environ, "NUMBA_DISABLE_JIT": "1"})
+    process = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert process.returncode == 0, process.stderr[-3000:]
     assert "Traceback" not in process.stderr
     CHECKS[script.name](process.stdout, tmp_path)
