@@ -96,3 +96,30 @@ def cache_files() -> list[Path]:
         pattern = f"{source.stem}.{code.co_name}-{code.co_firstlineno}.*"
         files += sorted((source.parent / "__pycache__").glob(pattern))
     return files
+
+
+@jit
+def matvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``A @ x`` by the BLAS routine NumPy picks, compiled or not: the same bits in both modes.
+
+    NumPy computes a one-row product as a dot product (BLAS ``ddot``), numba as ``dgemv``; the
+    two round differently. Every other shape is ``dgemv`` in both.
+    """
+    if A.shape[0] == 1:
+        out = np.empty(1)
+        out[0] = np.ascontiguousarray(A[0]) @ x
+        return out
+    return A @ x
+
+
+@jit
+def matmul(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``A @ B`` by the BLAS routine NumPy picks, compiled or not (see :func:`matvec`).
+
+    NumPy computes a product with one column as a matrix-vector product, numba as ``dgemm``.
+    """
+    if B.shape[1] == 1:
+        out = np.empty((A.shape[0], 1))
+        out[:, 0] = matvec(A, np.ascontiguousarray(B[:, 0]))
+        return out
+    return A @ B

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pan_fmu.blocks import all_finite, as_positive, as_scalar, as_vector
-from pan_fmu.compiled import eigh, jit, solve
+from pan_fmu.compiled import eigh, jit, matmul, matvec, solve
 from pan_fmu.plants.faults import check_effectiveness
 
 __all__ = ["RLSSettings", "EffectivenessRLS", "NullSpaceExcitation", "max_step_in_box"]
@@ -205,7 +205,7 @@ def rls_step(theta, P, phi0, Bs, u, y, scale, forgetting, forgetting_I, drift, p
     drive = phi[:, :m].ravel()  # B diag(u) / max|B|
     if scale * np.sqrt(drive.dot(drive)) <= min_regressor:
         return theta, P, jump_count, False
-    error = y / scale - phi.dot(theta)
+    error = y / scale - matvec(phi, theta)
     force_error = scale * error
     jump = (np.sqrt(force_error.dot(force_error))
             > jump_threshold * np.sqrt(y.dot(y)) + jump_floor)
@@ -214,14 +214,14 @@ def rls_step(theta, P, phi0, Bs, u, y, scale, forgetting, forgetting_I, drift, p
     if reset:
         P = p0 * np.eye(P.shape[0])
         jump_count = 0
-    PphiT = P.dot(phi.T)
-    gain = solve(forgetting_I + phi.dot(PphiT), PphiT.T).T
-    theta = theta + gain.dot(error)
+    PphiT = matmul(P, phi.T)
+    gain = np.ascontiguousarray(solve(forgetting_I + matmul(phi, PphiT), PphiT.T)).T
+    theta = theta + matvec(gain, error)
     theta[:m] = np.minimum(np.maximum(theta[:m], 0.0), 1.0)
-    P = (P - gain.dot(PphiT.T)) / forgetting
+    P = (P - matmul(gain, PphiT.T)) / forgetting
     P[m:, m:] += drift
     values, vectors = eigh(0.5 * (P + P.T))
-    P = (vectors * np.minimum(np.maximum(values, p_min), p_max)).dot(vectors.T)
+    P = matmul(vectors * np.minimum(np.maximum(values, p_min), p_max), vectors.T)
     return theta, P, jump_count, reset
 
 
@@ -251,7 +251,7 @@ def excited(u: np.ndarray, null: np.ndarray, signal: np.ndarray, lo: np.ndarray,
     The clip only removes the rounding of the sum: ``u + d`` may pass a bound by it, never
     further. Compiled with the kernels (:mod:`pan_fmu.compiled`).
     """
-    raw = null @ (null.T @ signal)
+    raw = matvec(null, matvec(null.T, signal))
     d = max_step_in_box(u, raw, lo, hi) * raw
     return np.minimum(np.maximum(u + d, lo), hi), d
 

@@ -17,7 +17,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from pan_fmu.compiled import jit, svd
+from pan_fmu.compiled import jit, matmul, matvec, svd
 
 #: status name -> the Integer an FMU reports
 STATUS_CODES: dict[str, int] = {"exact": 0, "scaled": 1, "fallback": 2, "invalid-input": 3}
@@ -112,7 +112,7 @@ def svd_factors(Bf):
     if S.size > 0 and S[0] > 0.0:
         tol = RANK_RTOL * S[0]
     rank = np.count_nonzero(S > tol)
-    pinv = (Vt[:rank].T / S[:rank]) @ U[:, :rank].T
+    pinv = matmul(Vt[:rank].T / S[:rank], np.ascontiguousarray(U[:, :rank].T))
     null = np.ascontiguousarray(Vt[rank:].T)
     return pinv, null, rank
 
@@ -469,7 +469,7 @@ def clipped_answer(u, Bf, lo, hi, v):
     """
     finite = np.isfinite(u).all()
     u = np.minimum(np.maximum(u if finite else np.zeros_like(u), lo), hi)
-    achieved = Bf.dot(u)
+    achieved = matvec(Bf, u)
     errors = np.abs(achieved - v)
     exact = not np.isnan(errors.sum()) and errors.max() <= EXACT_RTOL * np.abs(v).max()
     return u, achieved, finite, exact
