@@ -10,9 +10,9 @@ Engines, on the same ``.ssp`` archive of ``pan-fmu build`` (or one built on the 
 * ``loop``: :func:`pan_fmu.loop.simulate_loop`, the same library blocks with no FMI.
 
 Every run is timed end to end (archive to result, FMU unpacking and loading included) in a
-fresh process whose Python modules are imported before the clock starts, so no engine inherits
-another's caches or pays for imports; the table gives the medians of ``--repeats`` runs of the
-wall time, the real-time factor (simulated time / wall time), the CPU time of the process (all
+fresh process whose Python modules are imported, and whose compiled kernels are loaded, before
+the clock starts, so no engine inherits another's caches or pays for imports; the table gives
+the medians of ``--repeats`` runs of the wall time, the real-time factor (simulated time / wall time), the CPU time of the process (all
 threads; on a shared machine a fairer comparison than wall time) and its ratios to libcosim and
 to the in-process loop. Usage::
 
@@ -34,13 +34,16 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _warm() -> None:
-    """Import what every engine uses, so that no run is timed importing it."""
+    """Import what every engine uses and load the kernels, so that no run is timed doing it."""
     import fmpy.ssp.simulation  # noqa: F401
     import libcosimpy.CosimExecution  # noqa: F401
 
     import pan_fmu.cosim.libcosim  # noqa: F401
     import pan_fmu.fmi.allocator_slave  # noqa: F401
-    import pan_fmu.loop  # noqa: F401
+    from pan_fmu.loop import simulate_loop
+
+    for scenario in ("scalar", "vessel"):  # numba loads the compiled kernels on their first call
+        simulate_loop(scenario, "pan", stop_time=1.0)
 
 
 def _timed(engine: str, ssp: str, scenario: str, stop: float,

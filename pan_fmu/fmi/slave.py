@@ -184,6 +184,8 @@ class BlockSlave(Fmi2Slave):
         self.initialised = False
         #: why the block is None: invalid parameters, or its state stopped being finite
         self.failure = "not initialised (invalid parameters)"
+        #: (type, value references) -> their variables, for the lists a host has asked for
+        self._lists: dict[tuple[type, tuple[int, ...]], list] = {}
 
     # --- declaring variables -------------------------------------------------------------------
 
@@ -475,15 +477,27 @@ class BlockSlave(Fmi2Slave):
                      f"{', '.join(map(str, bad))}", Fmi2Status.error)
         return known
 
+    def _variables(self, call: str, vrs: list[int], kind: type) -> list:
+        """The variable of each of ``vrs``, None where it is no variable of ``kind`` (logged by
+        :meth:`_known`); remembered per list when all are known: a host asks for the same lists
+        every step."""
+        key = (kind, tuple(vrs))
+        found = self._lists.get(key)
+        if found is None:
+            known = self._known(call, vrs, kind)
+            found = [self.vars[vr] if ok else None for vr, ok in zip(vrs, known, strict=True)]
+            if all(known):
+                self._lists[key] = found
+        return found
+
     def _get(self, call: str, vrs: list[int], kind: type, convert, default) -> list:
-        known = self._known(call, vrs, kind)
-        return [convert(self.vars[vr].getter()) if ok else default
-                for vr, ok in zip(vrs, known, strict=True)]
+        return [default if variable is None else convert(variable.getter())
+                for variable in self._variables(call, vrs, kind)]
 
     def _set(self, call: str, vrs: list[int], values: list, kind: type) -> None:
-        for vr, value, ok in zip(vrs, values, self._known(call, vrs, kind), strict=False):
-            if ok:
-                self.vars[vr].setter(value)
+        for variable, value in zip(self._variables(call, vrs, kind), values, strict=False):
+            if variable is not None:
+                variable.setter(value)
 
     def get_real(self, vrs):
         return self._get("fmi2GetReal", vrs, Real, float, 0.0)
