@@ -12,8 +12,9 @@ Engines, on the same ``.ssp`` archive of ``pan-fmu build`` (or one built on the 
 Every run is timed end to end (archive to result, FMU unpacking and loading included) in a
 fresh process whose Python modules are imported, and whose compiled kernels are loaded, before
 the clock starts, so no engine inherits another's caches or pays for imports; the table gives
-the medians of ``--repeats`` runs of the wall time, the real-time factor (simulated time / wall time), the CPU time of the process (all
-threads; on a shared machine a fairer comparison than wall time) and its ratios to libcosim and
+the medians of ``--repeats`` runs of the wall time, the real-time factor (simulated time / wall
+time), the CPU time of the process (all threads; on a shared machine a fairer comparison than
+wall time) and its ratios to libcosim and
 to the in-process loop. Usage::
 
     .venv/bin/python benchmarks/cosim.py [--repeats 3] [--stop-time S] [--scenarios scalar vessel]
