@@ -70,17 +70,23 @@ def loop_inputs(scenario, samples: dict | None = None) -> dict[str, list[dict]]:
     return inputs
 
 
-def pan_fixed_w(scenario, demands: list[np.ndarray]) -> list[float]:
-    """Wall time of PAN's ``allocate(v, w)`` with one w (healthy), its factorisation cached."""
+def pan_fixed_w(scenario, demands: list[np.ndarray], passes: int = 5) -> list[float]:
+    """Wall time of PAN's ``allocate(v, w)`` with one w (healthy), its factorisation cached:
+    the samples of the pass over ``demands`` with the lowest median, of ``passes`` (a pass
+    that another job slowed down does not make the ratios to PAN look better)."""
     alloc = make_allocator("pan", scenario.B_matrix, scenario.umin, scenario.umax)
     w = np.ones(scenario.B_matrix.shape[1])
     alloc.allocate(demands[0], w)
-    samples = []
-    for v in demands:
-        start = time.perf_counter()
-        alloc.allocate(v, w)
-        samples.append(time.perf_counter() - start)
-    return samples
+    best: list[float] = []
+    for _ in range(passes):
+        samples = []
+        for v in demands:
+            start = time.perf_counter()
+            alloc.allocate(v, w)
+            samples.append(time.perf_counter() - start)
+        if not best or np.median(samples) < np.median(best):
+            best = samples
+    return best
 
 
 def measure(name: str, repeats: int) -> dict[str, list[float]]:

@@ -244,14 +244,20 @@ def max_step_in_box(u: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray
 
 
 @jit
-def excited(u: np.ndarray, null: np.ndarray, signal: np.ndarray, lo: np.ndarray,
-            hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(u + d, d)``: ``d = alpha N N^T s`` scaled into the box, ``u + d`` clipped to it.
+def multisine(t: float, scale: np.ndarray, omega: np.ndarray, phase: np.ndarray) -> np.ndarray:
+    """``scale_j sin(omega_j t + phase_j)`` for every actuator j."""
+    return scale * np.sin(omega * t + phase)
 
-    The clip only removes the rounding of the sum: ``u + d`` may pass a bound by it, never
-    further. Compiled with the kernels (:mod:`pan_fmu.compiled`).
+
+@jit
+def excited(u: np.ndarray, null: np.ndarray, t: float, scale: np.ndarray, omega: np.ndarray,
+            phase: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(u + d, d)``: ``d = alpha N N^T s(t)`` scaled into the box, ``u + d`` clipped to it.
+
+    ``s(t)`` is the :func:`multisine`. The clip only removes the rounding of the sum: ``u + d``
+    may pass a bound by it, never further. Compiled with the kernels (:mod:`pan_fmu.compiled`).
     """
-    raw = matvec(null, matvec(null.T, signal))
+    raw = matvec(null, matvec(null.T, multisine(t, scale, omega, phase)))
     d = max_step_in_box(u, raw, lo, hi) * raw
     return np.minimum(np.maximum(u + d, lo), hi), d
 
@@ -307,7 +313,7 @@ class NullSpaceExcitation:
 
     def signal(self, t: float) -> np.ndarray:
         """The raw multi-sine s(t), before projection."""
-        return self._scale * np.sin(self._omega * t + self._phase)
+        return multisine(float(t), self._scale, self._omega, self._phase)
 
     def __call__(self, t: float, u: np.ndarray, null: np.ndarray) -> np.ndarray:
         """The excitation d to add to ``u`` at time t, for the null-space basis ``null`` (m, k).
@@ -320,4 +326,5 @@ class NullSpaceExcitation:
         """``(u + d, d)`` with d as :meth:`__call__`, ``u + d`` clipped exactly into the box."""
         if not self.enabled or null.shape[1] == 0:
             return u, np.zeros(self.m)
-        return excited(u, null, self.signal(t), self.umin, self.umax)
+        return excited(u, null, float(t), self._scale, self._omega, self._phase, self.umin,
+                       self.umax)

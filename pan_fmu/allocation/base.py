@@ -17,6 +17,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from pan_fmu.blocks import all_finite
 from pan_fmu.compiled import jit, matmul, matvec, svd
 
 #: status name -> the Integer an FMU reports
@@ -306,7 +307,7 @@ class Allocator:
         if fac is not None:
             self._cache.move_to_end(key)  # least recently used goes first
             return fac
-        if not np.isfinite(w).all():
+        if not all_finite(w):
             return None
         fac = factorise(self.B * w)
         self._cache[key] = fac

@@ -44,6 +44,7 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import json
+import warnings
 from functools import partial
 from typing import Any, ClassVar
 from xml.etree.ElementTree import Element, SubElement
@@ -57,6 +58,11 @@ from pythonfmu.variables import Boolean, Integer, Real, String
 from pan_fmu.blocks import all_finite
 from pan_fmu.fmi.state import StateError, decode, encode
 from pan_fmu.units import UNITS, unit_definition
+
+# An overflow in a block's NumPy arithmetic is reported by the FMU (its log names the output that
+# stopped being finite, BlockSlave.do_step), not as a RuntimeWarning printed in the host. A filter
+# costs nothing until a warning is raised, where np.errstate around each step cost about 2 us.
+warnings.filterwarnings("ignore", category=RuntimeWarning, module=r"pan_fmu(\.|$)")
 
 __all__ = [
     "BlockSlave", "UNITS", "Unit", "ETA_UNITS", "NU_UNITS", "FORCE_UNITS", "element_names",
@@ -337,9 +343,8 @@ class BlockSlave(Fmi2Slave):
             self.log(f"t = {current_time:g} s: {self.failure}; outputs held", Fmi2Status.error)
             return True
         inputs = {name: self._input_value(name, current_time) for name in self.block_inputs}
-        try:  # an overflow is reported below, by the log, not as a warning in the host
-            with np.errstate(over="ignore", invalid="ignore"):
-                outputs = self.block.step(current_time, step_size, **inputs)
+        try:
+            outputs = self.block.step(current_time, step_size, **inputs)
         except Exception as exc:  # the FMU boundary: report, never raise into the host
             self.log(f"t = {current_time:g} s: step failed, outputs held: {exc}", Fmi2Status.error)
             return True
@@ -359,8 +364,10 @@ class BlockSlave(Fmi2Slave):
         """The elements of the block's Real outputs that are NaN or Inf."""
         bad = []
         for name in self.output_names:
-            value = np.asarray(getattr(outputs, name))
-            if value.dtype.kind == "f" and not all_finite(value.ravel()):
+            if self.values[name].dtype.kind != "f":  # an Integer or Boolean output
+                continue
+            value = np.asarray(getattr(outputs, name), dtype=float)
+            if not all_finite(value.ravel()):
                 bad += _non_finite_elements(name, value)
         return bad
 

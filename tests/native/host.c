@@ -1,7 +1,7 @@
 /*
  * host.c: a plain FMI 2.0 co-simulation host, as C and C++ tools load FMUs (dlopen, no Python).
  *
- *   host [--cycles N] [--instances K] SPEC...
+ *   host [--cycles N] [--instances K] [--timing FILE] SPEC...
  *
  * Each SPEC file describes one run of one FMU:
  *
@@ -18,7 +18,9 @@
  *
  * For every cycle, the host loads each FMU's binary, instantiates K instances of it, runs them
  * side by side, prints "<spec> <instance> <k> <output>..." (%.17g) after each step, frees them
- * and dlcloses the binary. It exits 0 when every call returned fmi2OK, else 1.
+ * and dlcloses the binary. It exits 0 when every call returned fmi2OK, else 1. With --timing,
+ * it also writes "<spec> <instance> <k> <ns>" to FILE for each step: the monotonic-clock time of
+ * that step's fmi2SetReal, fmi2DoStep and fmi2GetReal.
  */
 
 #define _GNU_SOURCE
@@ -27,6 +29,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "fmi2Functions.h"
 
@@ -116,6 +119,15 @@ static void read_spec(const char* file, Spec* s)
 #define LOAD(lib, name) name##TYPE* name = (name##TYPE*)dlsym(lib, #name); \
     if (name == NULL) { fprintf(stderr, "missing %s\n", #name); exit(3); }
 
+static FILE* timing = NULL;
+
+static long long now_ns(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (long long)ts.tv_sec * 1000000000LL + ts.tv_nsec;
+}
+
 static void run(int index, const Spec* s, int instances)
 {
     char path[8192];
@@ -147,11 +159,13 @@ static void run(int index, const Spec* s, int instances)
     for (int k = 0; k < s->steps; ++k) {
         double now = s->accumulate ? t : k * s->h;
         for (int i = 0; i < instances; ++i) {
+            long long start = now_ns();
             if (s->n_in)
                 check(fmi2SetReal(c[i], s->in, (size_t)s->n_in, &s->rows[(size_t)k * s->n_in]),
                       "fmi2SetReal");
             check(fmi2DoStep(c[i], now, s->h, fmi2True), "fmi2DoStep");
             check(fmi2GetReal(c[i], s->out, (size_t)s->n_out, out), "fmi2GetReal");
+            if (timing) fprintf(timing, "%d %d %d %lld\n", index, i, k, now_ns() - start);
             printf("%d %d %d", index, i, k);
             for (int j = 0; j < s->n_out; ++j) printf(" %.17g", out[j]);
             printf("\n");
@@ -171,11 +185,15 @@ int main(int argc, char** argv)
     while (first + 1 < argc && argv[first][0] == '-') {
         if (!strcmp(argv[first], "--cycles")) cycles = atoi(argv[first + 1]);
         else if (!strcmp(argv[first], "--instances")) instances = atoi(argv[first + 1]);
+        else if (!strcmp(argv[first], "--timing")) {
+            timing = fopen(argv[first + 1], "w");
+            if (timing == NULL) { perror(argv[first + 1]); return 2; }
+        }
         else { fprintf(stderr, "unknown option %s\n", argv[first]); return 2; }
         first += 2;
     }
     if (instances < 1 || instances > MAX_INSTANCES || first >= argc) {
-        fprintf(stderr, "usage: host [--cycles N] [--instances K] SPEC...\n");
+        fprintf(stderr, "usage: host [--cycles N] [--instances K] [--timing FILE] SPEC...\n");
         return 2;
     }
     int count = argc - first;
@@ -184,5 +202,6 @@ int main(int argc, char** argv)
     for (int cycle = 0; cycle < cycles; ++cycle)
         for (int i = 0; i < count; ++i) run(i, &specs[i], instances);
     fflush(stdout);
+    if (timing) fclose(timing);
     return failures ? 1 : 0;
 }
