@@ -10,11 +10,11 @@ the import, or with numba's own ``NUMBA_DISABLE_JIT=1``, the same source runs un
 gives the same numbers, only slower.
 
 Inside an FMU (the copy of this package in ``<fmu>/resources/pan_fmu``) the kernels are compiled
-only if the FMU carries their cache files (:func:`cache_files`, shipped by the build): numba then
-loads them in a fraction of a second, where compiling them again on every load would take tens of
-seconds. The cache is valid for the numba, Python and CPU that built the FMU; elsewhere numba
-compiles the kernels once on their first call (``PAN_FMU_JIT=0`` avoids it). Without cache files
-the FMU runs the kernels uncompiled unless ``PAN_FMU_JIT=1`` is set. A host that has imported the
+only if the FMU carries their cache files (:func:`cache_files`, shipped by the build) and the
+cache was made for this host's numba and CPU (:func:`cache_target`, recorded beside it in
+:data:`CACHE_RECORD`): numba then loads them in a fraction of a second, where compiling them
+again on every load would take tens of seconds. Otherwise the FMU runs the kernels uncompiled (the same
+numbers, slower), unless ``PAN_FMU_JIT=1`` is set, which compiles them on their first call. A host that has imported the
 installed ``pan_fmu`` first (our master, the campaign workers) runs the FMUs on its own, compiled
 kernels.
 
@@ -33,19 +33,38 @@ import numpy as np
 
 from pan_fmu import lapack
 
-__all__ = ["COMPILED", "jit", "cache_files", "eigh", "svd", "solve"]
+__all__ = ["COMPILED", "CACHE_RECORD", "jit", "cache_files", "cache_target", "eigh", "svd",
+           "solve"]
 
 PACKAGE = Path(__file__).resolve().parent
+
+#: the file, beside this module in an FMU's copy of the package, naming the target of its cache
+CACHE_RECORD = "kernel_cache.txt"
 
 #: the compiled functions (numba dispatchers), for :func:`cache_files`
 JITTED: list = []
 
 
+def cache_target() -> str:
+    """What a numba cache is valid for: numba's version and the LLVM target (triple, CPU name,
+    CPU features) it compiles for here. Imports numba (ImportError without it)."""
+    import numba
+    from numba.core.registry import cpu_target
+
+    triple, cpu, features = cpu_target.target_context.codegen().magic_tuple()
+    return f"numba {numba.__version__}\ntriple {triple}\ncpu {cpu}\nfeatures {features}\n"
+
+
 def _jit_default() -> str:
-    """"1", or "0" inside an FMU's resources that carry no kernel cache (module docstring)."""
+    """"1"; inside an FMU's resources "1" only if they carry a kernel cache made for this host's
+    numba and CPU, else "0" (module docstring)."""
     if PACKAGE.parent.name != "resources":
         return "1"
-    return "1" if any(PACKAGE.glob("**/__pycache__/*.nbi")) else "0"
+    record = PACKAGE / CACHE_RECORD
+    try:
+        return "1" if record.read_text() == cache_target() else "0"
+    except (OSError, ImportError):  # no cache shipped, or no numba
+        return "0"
 
 
 try:

@@ -8,6 +8,7 @@ import sys
 import numpy as np
 import pytest
 
+from pan_fmu import compiled
 from pan_fmu.allocation import _search, make_allocator
 from pan_fmu.allocation.direct import min_linf_lp
 from pan_fmu.allocation.qp import solve_qp44
@@ -214,6 +215,41 @@ for kernel in compiled.JITTED:
 """
 
 
+def _default_jit() -> dict[str, str]:
+    """This environment without a ``PAN_FMU_JIT`` choice: the package's default applies."""
+    return {k: v for k, v in os.environ.items() if k != "PAN_FMU_JIT"}
+
+
+def _package_copy(folder):
+    """A copy of the package's sources in ``folder/resources/pan_fmu``, as an FMU carries it."""
+    from pathlib import Path
+
+    import pan_fmu
+
+    source = Path(pan_fmu.__file__).parent
+    copy = Path(folder) / "resources" / "pan_fmu"
+    for path in source.rglob("*.py"):
+        target = copy / path.relative_to(source)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_bytes(path.read_bytes())
+    return copy
+
+
+@pytest.mark.skipif(not COMPILED, reason="the kernels run uncompiled here")
+def test_a_cache_made_for_another_numba_or_cpu_is_not_used(tmp_path):
+    """Rather than compile on its first call, a copy whose cache is for another target (or
+    that carries none) runs the kernels uncompiled: the same numbers, nothing compiled."""
+    copy = _package_copy(tmp_path)
+    script = ("import sys; sys.path.insert(0, sys.argv[1]); from pan_fmu import compiled; "
+              "print(compiled.COMPILED)")
+    for record in (None, compiled.cache_target().replace("cpu ", "cpu other-")):
+        if record is not None:
+            (copy / compiled.CACHE_RECORD).write_text(record)
+        proc = subprocess.run([sys.executable, "-c", script, str(copy.parent)], cwd=tmp_path,
+                              capture_output=True, text=True, check=True, env=_default_jit())
+        assert proc.stdout.split() == ["False"], record
+
+
 @pytest.mark.skipif(not COMPILED, reason="the kernels run uncompiled here")
 def test_a_copy_of_the_package_with_the_cache_files_loads_the_compiled_kernels(tmp_path):
     """What an FMU's resources carry so that the kernels are compiled neither on load nor on
@@ -223,16 +259,14 @@ def test_a_copy_of_the_package_with_the_cache_files_loads_the_compiled_kernels(t
     import pan_fmu
     from pan_fmu.fmi.build import kernel_cache
 
-    files = kernel_cache()
-    source = Path(pan_fmu.__file__).parent
-    copy = tmp_path / "resources" / "pan_fmu"
-    for path in [*source.rglob("*.py"), *files]:
-        target = copy / path.relative_to(source)
+    copy = _package_copy(tmp_path)  # new mtimes, as when an FMU is unpacked
+    for path in kernel_cache():
+        target = copy / path.relative_to(Path(pan_fmu.__file__).parent)
         target.parent.mkdir(parents=True, exist_ok=True)
-        target.write_bytes(path.read_bytes())  # a new mtime, as when an FMU is unpacked
+        target.write_bytes(path.read_bytes())
+    (copy / compiled.CACHE_RECORD).write_text(compiled.cache_target())
     proc = subprocess.run([sys.executable, "-c", COPY_SCRIPT, str(copy.parent)], cwd=tmp_path,
-                          capture_output=True, text=True, check=True,
-                          env={k: v for k, v in os.environ.items() if k != "PAN_FMU_JIT"})
+                          capture_output=True, text=True, check=True, env=_default_jit())
     counts = {name: (int(hits), int(misses))
               for name, hits, misses in map(str.split, proc.stdout.splitlines())}
     assert {"pan_kernel", "rls_step", "svd_factors", "clipped_answer", "excited",

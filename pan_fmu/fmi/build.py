@@ -27,6 +27,8 @@ from pathlib import Path
 
 from pythonfmu.builder import FmuBuilder
 
+from pan_fmu import compiled
+
 __all__ = ["build_fmu", "compile_front", "kernel_cache", "package_files", "PACKAGE_DIR",
            "FRONT_SOURCE"]
 
@@ -52,8 +54,6 @@ def kernel_cache() -> list[Path]:
     copy of the package load the compiled kernels instead of running them uncompiled. Empty
     without numba.
     """
-    from pan_fmu import compiled
-
     if not compiled.COMPILED:
         return []
     from pan_fmu.loop import simulate_loop
@@ -127,7 +127,8 @@ def compile_front(dest: Path) -> Path | None:
 
 def _repack(fmu: Path, front: Path | None, cache: list[Path]) -> None:
     """Make ``front`` the FMU's Linux binary (PythonFMU's shipped beside it) and add the kernel
-    ``cache`` to its copy of the package (PythonFMU's packing leaves ``__pycache__`` out)."""
+    ``cache`` to its copy of the package (PythonFMU's packing leaves ``__pycache__`` out), with
+    the record of the numba and CPU it is for (:func:`pan_fmu.compiled.cache_target`)."""
     identifier = fmu.stem
     binary = f"binaries/linux64/{identifier}.so"
     rebuilt = fmu.with_suffix(".tmp")
@@ -141,6 +142,8 @@ def _repack(fmu: Path, front: Path | None, cache: list[Path]) -> None:
             target.write(front, binary)
         for path in cache:
             target.write(path, f"resources/pan_fmu/{path.relative_to(PACKAGE_DIR).as_posix()}")
+        if cache:
+            target.writestr(f"resources/pan_fmu/{compiled.CACHE_RECORD}", compiled.cache_target())
     rebuilt.replace(fmu)
 
 
