@@ -13,10 +13,10 @@ Inside an FMU (the copy of this package in ``<fmu>/resources/pan_fmu``) the kern
 only if the FMU carries their cache files (:func:`cache_files`, shipped by the build) and the
 cache was made for this host's numba and CPU (:func:`cache_target`, recorded beside it in
 :data:`CACHE_RECORD`): numba then loads them in a fraction of a second, where compiling them
-again on every load would take tens of seconds. Otherwise the FMU runs the kernels uncompiled (the same
-numbers, slower), unless ``PAN_FMU_JIT=1`` is set, which compiles them on their first call. A host that has imported the
-installed ``pan_fmu`` first (our master, the campaign workers) runs the FMUs on its own, compiled
-kernels.
+again on every load would take tens of seconds. Otherwise the FMU runs the kernels uncompiled
+(the same numbers, slower), unless ``PAN_FMU_JIT=1`` is set, which compiles them on their first
+call. A host that has imported the installed ``pan_fmu`` first (our master, the campaign
+workers) runs the FMUs on its own, compiled kernels.
 
 Linear algebra inside a kernel goes through :data:`eigh`, :data:`svd` and :data:`solve`: numba's
 ``np.linalg`` when compiled, :mod:`pan_fmu.lapack` (NumPy's gufuncs without their
