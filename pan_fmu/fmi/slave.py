@@ -122,6 +122,24 @@ def _per_element(value: Any, shape: tuple[int, ...], axis: int) -> np.ndarray:
     return table
 
 
+def _runs(elements: list[tuple[np.ndarray, int]]) -> list[tuple[np.ndarray, int, int]]:
+    """``(flat array, start, stop)`` of each run of consecutive elements in ``elements``.
+
+    Examples
+    --------
+    >>> a, b = np.zeros(3), np.zeros(2)
+    >>> [(len(f), i, j) for f, i, j in _runs([(a, 0), (a, 1), (a, 2), (b, 1)])]
+    [(3, 0, 3), (2, 1, 2)]
+    """
+    runs: list[tuple[np.ndarray, int, int]] = []
+    for flat, position in elements:
+        if runs and runs[-1][0] is flat and runs[-1][2] == position:
+            runs[-1] = (flat, runs[-1][1], position + 1)
+        else:
+            runs.append((flat, position, position + 1))
+    return runs
+
+
 def _non_finite_elements(name: str, value: np.ndarray) -> list[str]:
     """The structured names of the NaN or Inf elements of the array variable ``name``."""
     finite = np.isfinite(value)
@@ -190,8 +208,11 @@ class BlockSlave(Fmi2Slave):
         self.initialised = False
         #: why the block is None: invalid parameters, or its state stopped being finite
         self.failure = "not initialised (invalid parameters)"
-        #: (type, value references) -> their variables, for the lists a host has asked for
-        self._lists: dict[tuple[type, tuple[int, ...]], list] = {}
+        #: value reference -> (flat view of its array, position in it)
+        self._element_of: dict[int, tuple[np.ndarray, int]] = {}
+        #: (type, value references) -> their variables and the runs of consecutive elements
+        #: they read (see :meth:`_variables`), for the lists a host has asked for
+        self._lists: dict[tuple[type, tuple[int, ...]], tuple[list, list]] = {}
 
     # --- declaring variables -------------------------------------------------------------------
 
@@ -274,21 +295,21 @@ class BlockSlave(Fmi2Slave):
         if kind is String:
             array = np.array(array, dtype=object)
         self.values[name] = array
-        for element, index in element_names(name, array.shape):
+        flat = array.reshape(-1)  # a view: the arrays are only ever written in place
+        for position, (element, index) in enumerate(element_names(name, array.shape)):
             setter = (partial(self._set_fixed, array, index, element) if fixed
                       else (lambda value, a=array, i=index: a.__setitem__(i, value)))
-            self.register_variable(
-                kind(
-                    element,
-                    causality=causality,
-                    variability=variability,
-                    initial=initial,
-                    description=descriptions[index],
-                    getter=lambda a=array, i=index: a[i],
-                    setter=setter,
-                ),
-                nested=False,
+            variable = kind(
+                element,
+                causality=causality,
+                variability=variability,
+                initial=initial,
+                description=descriptions[index],
+                getter=lambda a=array, i=index: a[i],
+                setter=setter,
             )
+            self.register_variable(variable, nested=False)
+            self._element_of[variable.value_reference] = (flat, position)
             if units[index] is not None:
                 self.units[element] = units[index]
 
@@ -484,25 +505,35 @@ class BlockSlave(Fmi2Slave):
                      f"{', '.join(map(str, bad))}", Fmi2Status.error)
         return known
 
-    def _variables(self, call: str, vrs: list[int], kind: type) -> list:
+    def _variables(self, call: str, vrs: list[int], kind: type) -> tuple[list, list | None]:
         """The variable of each of ``vrs``, None where it is no variable of ``kind`` (logged by
-        :meth:`_known`); remembered per list when all are known: a host asks for the same lists
-        every step."""
+        :meth:`_known`), and, when all are known, the runs ``(flat array, start, stop)`` of
+        consecutive elements they are (``u[1]``..``u[6]`` is one run). Remembered per list when
+        all are known: a host asks for the same lists every step."""
         key = (kind, tuple(vrs))
         found = self._lists.get(key)
         if found is None:
             known = self._known(call, vrs, kind)
-            found = [self.vars[vr] if ok else None for vr, ok in zip(vrs, known, strict=True)]
-            if all(known):
-                self._lists[key] = found
+            variables = [self.vars[vr] if ok else None for vr, ok in zip(vrs, known, strict=True)]
+            if not all(known):
+                return variables, None
+            elements = [self._element_of.get(vr) for vr in vrs]
+            runs = None if None in elements else _runs(elements)
+            found = self._lists[key] = (variables, runs)
         return found
 
     def _get(self, call: str, vrs: list[int], kind: type, convert, default) -> list:
+        variables, runs = self._variables(call, vrs, kind)
+        if runs is not None:  # every element known: read them a run at a time
+            values: list = []
+            for flat, start, stop in runs:
+                values += flat[start:stop].tolist()
+            return values
         return [default if variable is None else convert(variable.getter())
-                for variable in self._variables(call, vrs, kind)]
+                for variable in variables]
 
     def _set(self, call: str, vrs: list[int], values: list, kind: type) -> None:
-        for variable, value in zip(self._variables(call, vrs, kind), values, strict=False):
+        for variable, value in zip(self._variables(call, vrs, kind)[0], values, strict=False):
             if variable is not None:
                 variable.setter(value)
 
