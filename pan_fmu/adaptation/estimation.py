@@ -240,7 +240,7 @@ def max_step_in_box(u: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray
             alpha = min(alpha, (hi[j] - u[j]) / d[j])
         elif d[j] < 0.0:
             alpha = min(alpha, (lo[j] - u[j]) / d[j])
-    return min(max(alpha, 0.0), 1.0)
+    return float(min(max(alpha, 0.0), 1.0))
 
 
 @jit
