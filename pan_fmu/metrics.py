@@ -28,6 +28,7 @@ __all__ = [
     "sampled",
     "allocation_error",
     "bound_violations",
+    "fault_truth",
     "estimation_error",
     "settle_time",
     "recovery_times",
@@ -126,9 +127,62 @@ def bound_violations(result: np.ndarray, umin, umax, tol: float = 1e-9) -> tuple
     return int(np.count_nonzero(excess > tol)), float(max(excess.max(), 0.0))
 
 
-def estimation_error(result: np.ndarray) -> np.ndarray:
-    """max_j |w_hat_j - w_j| on every row."""
-    return np.abs(columns(result, "allocator.w_hat") - columns(result, "plant.w")).max(axis=1)
+def fault_truth(faults, time: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """What an estimator should find on every row: the effectiveness and the stuck positions.
+
+    A stuck actuator does not respond to its command: the effectiveness its command sees is 0,
+    and it applies w_j s_j (its effectiveness times its stuck value) whatever it is commanded.
+    A responding actuator has its w_j and position 0.
+
+    Parameters
+    ----------
+    faults : FaultSchedule
+        The run's schedule (:mod:`pan_fmu.plants.faults`).
+    time : ndarray
+        The rows' instants.
+
+    Returns
+    -------
+    (ndarray, ndarray)
+        w and s on every row, each of shape (rows, m).
+
+    Examples
+    --------
+    >>> from pan_fmu.plants.faults import FaultEvent, FaultSchedule
+    >>> stuck = FaultSchedule.from_events(2, [FaultEvent(1.0, 1, 1.0, stuck_at=0.3)])
+    >>> w, s = fault_truth(stuck, np.array([0.0, 2.0]))
+    >>> w.tolist(), s.tolist()
+    ([[1.0, 1.0], [1.0, 0.0]], [[0.0, 0.0], [0.0, 0.3]])
+    """
+    w = np.ones((time.size, faults.m))
+    s = np.zeros((time.size, faults.m))
+    segments = np.searchsorted(faults.times, time, side="right") - 1
+    for k in np.unique(segments[segments >= 0]):
+        rows = segments == k
+        stuck = faults.stuck_table[k]
+        w[rows] = np.where(stuck, 0.0, faults.w_table[k])
+        s[rows] = np.where(stuck, faults.w_table[k] * faults.stuck_value_table[k], 0.0)
+    return w, s
+
+
+def estimation_error(result: np.ndarray, faults=None, position_scale: float = 1.0) -> np.ndarray:
+    """max_j |w_hat_j - w_j| on every row; with ``faults``, stuck actuators counted too.
+
+    Without ``faults`` w is the plant's ``plant.w[j]`` (a stuck actuator there keeps its w).
+    With the run's ``faults`` (a FaultSchedule) the truth is :func:`fault_truth`: a stuck
+    actuator should have w_hat_j = 0, and where the result has the estimated positions
+    ``allocator.s_hat[j]`` the error is also max_j |s_hat_j - s_j| / ``position_scale`` (the
+    position in units of the bound: the same tolerance then reads as a fraction of it).
+    """
+    w_hat = columns(result, "allocator.w_hat")
+    if faults is None:
+        return np.abs(w_hat - columns(result, "plant.w")).max(axis=1)
+    w, s = fault_truth(faults, np.asarray(result["time"], dtype=float))
+    error = np.abs(w_hat - w).max(axis=1)
+    if "allocator.s_hat[1]" in (result.dtype.names or ()):
+        position = np.abs(columns(result, "allocator.s_hat") - s).max(axis=1) / position_scale
+        error = np.maximum(error, position)
+    return error
 
 
 def settle_time(time: np.ndarray, error: np.ndarray, start: float, end: float, tol: float) -> float:
@@ -194,10 +248,12 @@ def fault_peaks(result, tracked: dict, fault_times, events) -> list[float]:
     return peaks
 
 
-def identification_times(result, fault_times, tol: float) -> list[float]:
-    """Per fault: time until max_j |w_hat_j - w_j| <= tol for good (until the next fault)."""
+def identification_times(result, fault_times, tol: float, faults=None,
+                         position_scale: float = 1.0) -> list[float]:
+    """Per fault: time until the :func:`estimation_error` is <= tol for good (until the next
+    fault); ``faults`` and ``position_scale`` as there (without them: max_j |w_hat_j - w_j|)."""
     time = result["time"]
-    error = estimation_error(result)
+    error = estimation_error(result, faults, position_scale)
     stop = float(time[-1]) + 1.0
     spans = _windows(fault_times, fault_times, stop)
     return [settle_time(time, error, a, b, tol) for a, b in spans]
@@ -347,7 +403,9 @@ def summarize(result: np.ndarray, scenario, twin: np.ndarray | None = None) -> d
     out = {f"iae {name}": value for name, value in tracking_iae(result, tracked).items()}
     events = scenario.events()
     recovery = recovery_times(result, tracked, faults, events, scenario.recovery_tol)
-    identified = identification_times(result, faults, scenario.identification_tol)
+    scale = max(abs(float(np.min(scenario.umin))), abs(float(np.max(scenario.umax))))
+    identified = identification_times(result, faults, scenario.identification_tol,
+                                      scenario.faults, scale)
     peaks = fault_peaks(result, tracked, faults, events)
     effects = (fault_effects(result["time"], twin_deviation(result, twin, tracked), faults,
                              scenario.deviation_tol) if twin is not None else None)
@@ -368,7 +426,7 @@ def summarize(result: np.ndarray, scenario, twin: np.ndarray | None = None) -> d
             "max excess": excess,
             "alloc err rms": float(np.sqrt(np.mean(error**2))),
             "alloc err max": float(error.max()),
-            "w err final": float(estimation_error(result)[-1]),
+            "w err final": float(estimation_error(result, scenario.faults, scale)[-1]),
         }
     )
     return out

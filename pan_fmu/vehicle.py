@@ -339,6 +339,10 @@ def rls_settings(values: dict[str, Any], prefix: str, error: type[Exception] = V
     kinds = {f.name: type(getattr(RLSSettings(), f.name)) for f in dataclasses.fields(RLSSettings)}
     for key, value in values.items():
         kind = kinds[key]
+        if kind is str:
+            if not isinstance(value, str):
+                raise error(f"{prefix}{key} must be a string, got {value!r}")
+            continue
         valid = isinstance(value, bool) if kind is bool else (
             isinstance(value, (int, float, np.integer, np.floating))
             and not isinstance(value, (bool, np.bool_)))

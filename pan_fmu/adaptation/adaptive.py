@@ -5,12 +5,16 @@ identification). One ``step(t, h, v, y)``:
 
 1. pairs y (the force the observer recovered for the last interval) with the command that was
    applied over that interval, ``measurement_delay`` outputs ago, and updates the RLS estimate
-   w_hat (:class:`~pan_fmu.adaptation.estimation.EffectivenessRLS`) if ``adaptive``;
-2. allocates v with B diag(w_hat) (:func:`pan_fmu.allocation.make_allocator`);
+   w_hat (:class:`~pan_fmu.adaptation.estimation.EffectivenessRLS`, or with
+   ``rls.estimator = "stuck"`` :class:`~pan_fmu.adaptation.stuck.StuckActuatorRLS`, which also
+   estimates the positions s_hat of stuck actuators) if ``adaptive``;
+2. allocates v - B s_hat with B diag(w_hat) (:func:`pan_fmu.allocation.make_allocator`): the
+   force of the stuck actuators is taken as given, the others produce the rest (the paper's
+   estimator has s_hat = 0: v itself);
 3. adds the excitation along the null space of B diag(w_hat)
    (:class:`~pan_fmu.adaptation.estimation.NullSpaceExcitation`), within the bounds;
-4. returns u, w_hat, the integer status (:data:`pan_fmu.allocation.STATUS_CODES`) and the
-   iterations, the outputs at t + h.
+4. returns u, w_hat, the integer status (:data:`pan_fmu.allocation.STATUS_CODES`), the
+   iterations and s_hat, the outputs at t + h.
 
 ``measurement_delay`` depends on the master's algorithm (docs/closed-loop.md "Timing convention").
 Under Gauss-Seidel (plant -> observer -> controller -> allocator) the y read at t_k is that of
@@ -26,7 +30,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from pan_fmu.adaptation.estimation import EffectivenessRLS, NullSpaceExcitation, RLSSettings
+from pan_fmu.adaptation.estimation import NullSpaceExcitation, RLSSettings
+from pan_fmu.adaptation.stuck import make_estimator
 from pan_fmu.allocation import STATUS_CODES, make_allocator
 from pan_fmu.blocks import as_step
 
@@ -43,6 +48,7 @@ class AllocatorOutputs(NamedTuple):
     w_hat: np.ndarray
     status: int
     iterations: int
+    s_hat: np.ndarray
 
 
 class AdaptiveAllocator:
@@ -59,7 +65,7 @@ class AdaptiveAllocator:
     adaptive : bool
         Update w_hat by RLS; if False, w_hat stays ``w0``.
     rls : RLSSettings, optional
-        Estimator tuning.
+        Estimator tuning, and which estimator (``rls.estimator``: ``"paper"`` or ``"stuck"``).
     excitation : float
         Amplitude of the null-space excitation, fraction of the half-range (0: off).
     excitation_period : float
@@ -96,7 +102,8 @@ class AdaptiveAllocator:
         self.allocator = make_allocator(method, B, umin, umax, **options)
         self.n, self.m = self.allocator.n, self.allocator.m
         self.adaptive = bool(adaptive)
-        self.estimator = EffectivenessRLS(self.allocator.B, rls, w0)
+        self.estimator = make_estimator(self.allocator.B, rls, w0,
+                                        (self.allocator.umin, self.allocator.umax))
         self.excitation = NullSpaceExcitation(
             self.allocator.umin, self.allocator.umax, excitation, excitation_period,
             names=("excitation", "excitation_period"),
@@ -105,7 +112,7 @@ class AdaptiveAllocator:
             raise ValueError(f"measurement_delay must be an integer >= 1, got {measurement_delay}")
         start = np.zeros(self.m)
         self.history = deque([start] * int(measurement_delay), maxlen=int(measurement_delay))
-        self._outputs = AllocatorOutputs(start, self.estimator.w, 0, 0)
+        self._outputs = AllocatorOutputs(start, self.estimator.w, 0, 0, self.estimator.positions)
 
     @property
     def method(self) -> str:
@@ -128,6 +135,9 @@ class AdaptiveAllocator:
         if self.adaptive:
             self.estimator.update(self.history[0], y)
         w_hat = self.estimator.w  # a copy of the estimate
+        s_hat = self.estimator.positions
+        if s_hat.any():  # the stuck actuators' force is given: allocate the rest
+            v = np.asarray(v, dtype=float) - self.allocator.B @ s_hat
         result = self.allocator.allocate(v, w_hat)
         u = result.u
         if self.excitation.enabled and result.status != "invalid-input":
@@ -136,5 +146,6 @@ class AdaptiveAllocator:
             u = np.clip(u + self.excitation(t + h, u, self.allocator.last_factorisation.null),
                         self.allocator.umin, self.allocator.umax)
         self.history.append(u)
-        self._outputs = AllocatorOutputs(u, w_hat, STATUS_CODES[result.status], result.iterations)
+        self._outputs = AllocatorOutputs(u, w_hat, STATUS_CODES[result.status], result.iterations,
+                                         s_hat)
         return self._outputs

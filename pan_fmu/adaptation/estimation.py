@@ -32,7 +32,12 @@ from pan_fmu.allocation import lapack
 from pan_fmu.blocks import all_finite, as_positive, as_scalar, as_vector
 from pan_fmu.plants.faults import check_effectiveness
 
-__all__ = ["RLSSettings", "EffectivenessRLS", "NullSpaceExcitation", "max_step_in_box"]
+__all__ = ["ESTIMATORS", "RLSSettings", "EffectivenessRLS", "NullSpaceExcitation",
+           "max_step_in_box"]
+
+#: the estimators :class:`RLSSettings` can select: the paper's RLS of w (and d), and the same
+#: RLS that also identifies stuck actuators (:class:`pan_fmu.adaptation.stuck.StuckActuatorRLS`)
+ESTIMATORS = ("paper", "stuck")
 
 
 @dataclass(frozen=True)
@@ -61,6 +66,10 @@ class RLSSettings:
     bias_drift : float
         Random-walk variance added to the d block of P at each update (scaled units), so d
         tracks a drifting force faster than w moves.
+    estimator : str
+        Which estimator the adaptive allocator runs, one of :data:`ESTIMATORS`: ``"paper"``
+        (this class, the paper's model) or ``"stuck"`` (it also identifies an actuator stuck
+        at an unknown position, :class:`pan_fmu.adaptation.stuck.StuckActuatorRLS`).
     """
 
     forgetting: float = 0.98
@@ -73,6 +82,7 @@ class RLSSettings:
     min_regressor: float = 1e-9
     estimate_bias: bool = False
     bias_drift: float = 0.0
+    estimator: str = "paper"
 
     def __post_init__(self):
         if not 0.0 < self.forgetting <= 1.0:
@@ -93,6 +103,9 @@ class RLSSettings:
             raise ValueError(f"bias_drift must be >= 0, got {self.bias_drift!r}")
         if not self.min_regressor >= 0.0:
             raise ValueError(f"min_regressor must be >= 0, got {self.min_regressor!r}")
+        if self.estimator not in ESTIMATORS:
+            raise ValueError(f"estimator must be one of {', '.join(ESTIMATORS)}, got "
+                             f"{self.estimator!r}")
 
 
 class EffectivenessRLS:
@@ -146,6 +159,11 @@ class EffectivenessRLS:
     def w(self) -> np.ndarray:
         """The effectiveness estimate w_hat (m,), in [0, 1]."""
         return self.theta[: self.m].copy()
+
+    @property
+    def positions(self) -> np.ndarray:
+        """Positions of stuck actuators (m,): zeros, the paper's model has no stuck actuator."""
+        return np.zeros(self.m)
 
     @property
     def bias(self) -> np.ndarray:

@@ -16,6 +16,7 @@ The schema (every key but ``campaign.scenario`` is optional)::
     timeout    = 600.0                      # s of wall time per run before it counts as failed
     algorithm  = "gauss-seidel"             # master algorithm: "jacobi" | "gauss-seidel"
     adaptive   = true                       # RLS estimation of the effectiveness on/off
+    estimator  = "paper"                    # "paper": RLS of w; "stuck": also stuck positions
     excitation = 0.02                       # null-space excitation amplitude; default: scenario's
     runner     = "cosim"                    # "cosim": FMUs under our master; "loop": in-process
 
@@ -48,6 +49,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from pan_fmu.adaptation.estimation import ESTIMATORS
 from pan_fmu.blocks import whole_steps
 from pan_fmu.fmi.integer import INT_MAX
 from pan_fmu.scenarios import SCENARIOS as SCENARIO_MODELS
@@ -124,6 +126,7 @@ class CampaignConfig:
     faults: FaultDistribution
     current_seeds: Range
     reference: dict[str, Range] = field(default_factory=dict)
+    estimator: str = "paper"
 
     @property
     def n_actuators(self) -> int:
@@ -266,7 +269,7 @@ def parse_config(data: dict[str, Any]) -> CampaignConfig:
     _unknown_keys("", data, {"campaign", "faults", "current", "reference"})
     camp = _table(data, "campaign")
     known = {"scenario", "runs", "seed", "allocators", "stop_time", "timeout", "algorithm",
-             "adaptive", "excitation", "runner"}
+             "adaptive", "estimator", "excitation", "runner"}
     _unknown_keys("campaign", camp, known)
     if "scenario" not in camp:
         raise _fail("campaign.scenario", "missing (scalar or vessel)")
@@ -302,6 +305,7 @@ def parse_config(data: dict[str, Any]) -> CampaignConfig:
         algorithm=_choice("campaign.algorithm", camp.get("algorithm", "gauss-seidel"),
                           ALGORITHMS),
         adaptive=adaptive,
+        estimator=_choice("campaign.estimator", camp.get("estimator", "paper"), ESTIMATORS),
         excitation=None if excitation is None else float(excitation),
         runner=_choice("campaign.runner", camp.get("runner", "cosim"), RUNNERS),
         faults=_parse_faults(_table(data, "faults"), m, stop_time),
@@ -350,8 +354,8 @@ def default_config(scenario: str, runs: int, **campaign: Any) -> CampaignConfig:
         Number of fault cases.
     **campaign
         Further ``[campaign]`` keys (seed, stop_time, allocators, timeout, algorithm, adaptive,
-        excitation, runner); None values are ignored. The fault window scales with the stop
-        time.
+        estimator, excitation, runner); None values are ignored. The fault window scales with
+        the stop time.
 
     Returns
     -------

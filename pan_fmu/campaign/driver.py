@@ -86,7 +86,8 @@ def run(config: CampaignConfig, out: str | Path, workers: int = 2, scheduler: st
             run_pending(client, specs, runner, store, progress)
     rows = [r for r in store.rows() if r["run_id"] in {s.run_id for s in specs}]
     rerun = {"stop_time": config.stop_time, "algorithm": config.algorithm,
-             "adaptive": config.adaptive, "excitation": config.excitation}
+             "adaptive": config.adaptive, "excitation": config.excitation,
+             "estimator": config.estimator}
     title = f"Fault campaign: {config.scenario}, {config.runs} cases x {len(config.allocators)} " \
             f"allocators (seed {config.seed}, runner {config.runner})"
     report = write_report(rows, runner.headlines, out, title, rerun)

@@ -110,7 +110,7 @@ def paired_table(rows: Sequence[dict[str, str]], headlines: Sequence[Headline]) 
 
 
 def reproduce_command(row: dict[str, str], stop_time: float, algorithm: str, adaptive: bool,
-                      excitation: float | None) -> str:
+                      excitation: float | None, estimator: str = "paper") -> str:
     """The ``pan-fmu run`` command line that repeats one run of the campaign.
 
     Examples
@@ -125,6 +125,8 @@ def reproduce_command(row: dict[str, str], stop_time: float, algorithm: str, ada
             "--seed", row["seed"], "--stop-time", f"{stop_time:g}", "--algorithm", algorithm]
     if not adaptive:
         args.append("--no-adapt")
+    if estimator != "paper":
+        args += ["--estimator", estimator]
     if excitation is not None:
         args += ["--excitation", f"{excitation:g}"]
     tokens = row["faults"].split()
@@ -194,7 +196,8 @@ def write_report(rows: Sequence[dict[str, str]], headlines: Sequence[Headline], 
     title : str
         First line of the report.
     rerun : dict
-        ``stop_time``, ``algorithm``, ``adaptive``, ``excitation`` of the campaign, for the
+        ``stop_time``, ``algorithm``, ``adaptive``, ``excitation``, ``estimator`` of the
+        campaign, for the
         reproducing command lines.
 
     Returns

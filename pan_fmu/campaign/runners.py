@@ -17,6 +17,7 @@ simulation). Two runners simulate it:
 from __future__ import annotations
 
 import atexit
+import dataclasses
 import hashlib
 import shutil
 import tempfile
@@ -83,8 +84,9 @@ def reference_changes(scenario: str, reference: Sequence[tuple[str, float]]) -> 
 def scenario_of(spec: RunSpec) -> Any:
     """The scenario object of :mod:`pan_fmu.scenarios` that the run simulates.
 
-    The stop time is the run's, which the campaign has put on the scenario's grid of
-    communication steps (100 s of the vessel: 359 steps of 0.2785 s).
+    The estimator is the run's (``rls.estimator``); the stop time is the run's, which the
+    campaign has put on the scenario's grid of communication steps (100 s of the vessel: 359
+    steps of 0.2785 s).
 
     Examples
     --------
@@ -106,6 +108,8 @@ def scenario_of(spec: RunSpec) -> Any:
     }
     if spec.excitation is not None:
         changes["excitation"] = spec.excitation
+    if spec.estimator != base.rls.estimator:
+        changes["rls"] = dataclasses.replace(base.rls, estimator=spec.estimator)
     if spec.scenario == "vessel":
         changes["seed"] = spec.seed
     return base.replace(**changes)

@@ -86,6 +86,8 @@ class RunSpec:
         Seed of the current noise (vessel; unused by the scalar plant).
     reference : tuple of (str, float)
         Reference parameter overrides of the scenario.
+    estimator : str
+        The allocator's estimator (``RLSSettings.estimator``).
     """
 
     run_id: str
@@ -100,6 +102,7 @@ class RunSpec:
     faults: tuple[Fault, ...]
     seed: int
     reference: tuple[tuple[str, float], ...]
+    estimator: str = "paper"
 
     def parameters(self) -> dict[str, object]:
         """Return the run's parameters as the flat columns of ``summary.csv``."""
@@ -148,7 +151,7 @@ def draw_case(config: CampaignConfig, case: int) -> list[RunSpec]:
                     scenario=config.scenario, stop_time=config.stop_time,
                     timeout=config.timeout, algorithm=config.algorithm,
                     adaptive=config.adaptive, excitation=config.excitation, faults=faults,
-                    seed=seed, reference=reference)
+                    seed=seed, reference=reference, estimator=config.estimator)
             for alloc in config.allocators]
 
 

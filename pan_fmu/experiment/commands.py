@@ -19,6 +19,7 @@ from pathlib import Path
 
 from fmpy.util import write_csv
 
+from pan_fmu.adaptation.estimation import ESTIMATORS
 from pan_fmu.campaign.sampling import Fault
 from pan_fmu.experiment.runs import compare, run_experiment
 from pan_fmu.experiment.settings import ALLOCATORS, BUILD_DIR, MAX_DPI, RunSettings
@@ -100,6 +101,9 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
                              "or jacobi (libcosim's, one step of delay per link)")
     parser.add_argument("--no-adapt", action="store_true",
                         help="switch the RLS estimation off (the allocator assumes W = I)")
+    parser.add_argument("--estimator", choices=ESTIMATORS, default="paper",
+                        help="the allocator's estimator: paper (RLS of w, default) or stuck "
+                             "(also finds stuck actuators and their positions)")
     parser.add_argument("--fault", type=_fault_token, action="append", dest="faults",
                         metavar="ACTUATOR:KIND:VALUE@TIME",
                         help="a fault of the plant from TIME s on, repeatable; replaces the "
@@ -171,7 +175,8 @@ def _options(args: argparse.Namespace) -> dict[str, object]:
         raise ValueError("--no-faults and --fault exclude each other")
     faults = () if args.no_faults else None if args.faults is None else tuple(args.faults)
     return {"excitation": args.excitation, "seed": args.seed, "stop_time": args.stop_time,
-            "algorithm": args.algorithm, "adaptive": not args.no_adapt, "faults": faults,
+            "algorithm": args.algorithm, "adaptive": not args.no_adapt,
+            "estimator": args.estimator, "faults": faults,
             "reference": tuple(args.reference)}
 
 

@@ -22,6 +22,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from pan_fmu.adaptation.estimation import ESTIMATORS
 from pan_fmu.allocation import ALLOCATORS as _STRATEGIES
 from pan_fmu.blocks import whole_steps
 from pan_fmu.build import ROOT
@@ -70,6 +71,9 @@ class RunSettings:
         Reference overrides ``(key, value)``, keys of
         :data:`~pan_fmu.campaign.config.REFERENCE_KEYS` (scalar ``amplitude``, ``period``;
         vessel ``x``, ``y``, ``psi``: the final set-point), as in a campaign.
+    estimator : str, optional
+        The allocator's estimator, one of :data:`~pan_fmu.adaptation.estimation.ESTIMATORS`:
+        ``"paper"`` (default) or ``"stuck"`` (docs/stuck-actuators.md).
 
     Examples
     --------
@@ -88,11 +92,13 @@ class RunSettings:
     algorithm: str = "gauss-seidel"
     faults: tuple[Fault, ...] | None = None
     reference: tuple[tuple[str, float], ...] = ()
+    estimator: str = "paper"
 
     def __post_init__(self) -> None:
         _check_choice("scenario", self.scenario, tuple(SCENARIOS))
         _check_choice("allocator", self.allocator, ALLOCATORS)
         _check_choice("algorithm", self.algorithm, ALGORITHMS)
+        _check_choice("estimator", self.estimator, ESTIMATORS)
         if self.excitation is not None and not 0 <= self.excitation <= 1:
             raise ValueError(f"excitation must be in [0, 1] (a fraction of the half-range), "
                              f"not {self.excitation!r}")
@@ -122,6 +128,8 @@ class RunSettings:
                                       "stop_time": self.steps * base.step}
         if self.excitation is not None:
             changes["excitation"] = self.excitation
+        if self.estimator != base.rls.estimator:
+            changes["rls"] = dataclasses.replace(base.rls, estimator=self.estimator)
         if "seed" in {f.name for f in dataclasses.fields(base)}:
             changes["seed"] = self.seed
         if self.faults is not None:
@@ -152,7 +160,8 @@ class RunSettings:
         model = self.model
         table: dict[str, object] = {
             "scenario": self.scenario, "allocator": self.allocator,
-            "adaptive (RLS)": self.adaptive, "excitation": float(model.excitation),
+            "adaptive (RLS)": self.adaptive, "estimator": self.estimator,
+            "excitation": float(model.excitation),
             "seed": self.seed if self.scenario == "vessel" else "- (no noise)",
             "stop time [s]": round(model.stop_time, 9), "step [s]": model.step,
             "algorithm": self.algorithm}

@@ -1,0 +1,218 @@
+"""Stuck actuators: the RLS of w that also identifies an actuator stuck at an unknown position.
+
+A stuck actuator j applies a fixed value s_j whatever it is commanded (a jammed thruster pitch,
+a frozen valve): its contribution to the generalised force is B_j s_j instead of B_j w_j u_j.
+The paper's model y = B diag(u) w cannot represent it. Written per actuator as an affine model,
+
+    y = B diag(u) w + B s (+ d),   w_j = 0 and s_j = its position if j is stuck, s_j = 0 if not,
+
+the two parts are not identifiable alike:
+
+* **w is.** A stuck actuator does not respond to its command: the null-space excitation moves
+  u_j, y does not follow, and the RLS of the paper drives w_hat_j to 0 (the excitation is what
+  makes this identifiable; the twins of equal columns are told apart by it too). A complete
+  failure (w_j = 0) is the same fault as a stuck one at s_j = 0.
+* **s is not, from y alone.** B s lies in the range of B: with m > n actuators any s in the
+  null space of B is invisible, and on the vessel the estimated slow force d (the current)
+  spans the whole range, so B s and d are one and the same constant to the regression. Two
+  things make s identifiable here. First, the offset is attributed only to actuators that do
+  not respond (w_hat_j <= ``w_low``): s_j is then one number along the column B_j. Second, a
+  stick is a step while the current drifts slowly: the step of the unexplained force
+  D = d_hat, from before the stick to when actuator j is found not responding, is
+  B_j (s_j - w_hat_j u_j) plus the drift of the current over that interval, so
+
+      s_hat_j = B_j^T (D - D_ref,j) / ||B_j||^2 + w_hat_j u_j,
+
+  D_ref,j being the value of D ``lookback`` updates before the last update at which j was still
+  responding (w_hat_j >= ``w_high``): the stick happened after it, and the lookback keeps the
+  part of the step that D had already absorbed while w_hat_j fell to ``w_high`` out of D_ref,j.
+  The relation holds whatever w_hat_j has reached, so s_hat_j is the mean of its values over
+  the updates from w_hat_j <= ``w_measure`` on, and it is frozen when j is found stuck (the
+  later drift of the current is the current's, not the actuator's). Its error is the drift of
+  the current over the interval: small while the vessel holds its heading, large when it turns
+  meanwhile (the current is fixed in the earth frame, d in the body frame turns with the
+  heading); docs/stuck-actuators.md measures it. Two stuck actuators with equal columns and
+  the same onset are one offset along that column and cannot be told apart; stuck at
+  different times, each step is its own.
+
+:class:`StuckActuatorRLS` is the paper's :class:`~pan_fmu.adaptation.estimation.EffectivenessRLS`
+with the bias d always estimated (on the scalar plant it holds B s and nothing else), followed by
+that bookkeeping; the RLS update itself is the paper's. Its ``positions`` are s_hat (0 for a
+responding actuator); the adaptive allocator allocates v - B s_hat among the responding
+actuators (:class:`~pan_fmu.adaptation.adaptive.AdaptiveAllocator`). An actuator found
+responding again (w_hat_j >= ``w_high``) is no longer taken as stuck.
+
+:func:`make_estimator` builds the estimator that ``RLSSettings.estimator`` names.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections import deque
+
+import numpy as np
+
+from pan_fmu.adaptation.estimation import EffectivenessRLS, RLSSettings
+
+__all__ = ["StuckActuatorRLS", "make_estimator"]
+
+#: w_hat_j at or below which actuator j does not respond (and may hold an offset)
+W_LOW = 0.1
+#: w_hat_j at or above which actuator j responds (it is not stuck)
+W_HIGH = 0.9
+#: updates between the reference of the unexplained force and the last one that saw j respond
+LOOKBACK = 36
+#: w_hat_j at or below which the position of j is measured (averaged until j is found stuck)
+W_MEASURE = 0.8
+#: forgetting factor of the fast shadow RLS that tells a non-responding actuator early
+FAST_FORGETTING = 0.95
+#: consecutive updates with the fast estimate at or below W_LOW that find an actuator stuck
+FAST_STEPS = 18
+#: the fast RLS's bias drift, a fraction of the RLS's
+FAST_DRIFT = 0.02
+
+
+class StuckActuatorRLS:
+    """RLS of w in y = B diag(u) w + B s + d, s the positions of stuck actuators (see module doc).
+
+    Parameters
+    ----------
+    B : array_like (n, m)
+        Nominal control matrix.
+    settings : RLSSettings, optional
+        Tuning of the RLS; ``estimate_bias`` is taken as True whatever it says.
+    w0 : array_like (m,), optional
+        Initial estimate in [0, 1]; default all ones.
+    bounds : (array_like, array_like), optional
+        (umin, umax): a position estimate is clipped to them; default unbounded.
+    w_low, w_measure, w_high : float
+        Thresholds on w_hat_j of "not responding" (stuck), of "measure the position" and of
+        "responding", 0 <= w_low <= w_measure <= w_high <= 1, w_low < w_high.
+    lookback : int
+        Updates between D_ref,j and the last update at which j responded (>= 1).
+
+    Examples
+    --------
+    A plant of three equal actuators, the third stuck at 2 from the 30th update on; the
+    estimator's command varies as an excitation would:
+
+    >>> settings = RLSSettings(forgetting=0.98, bias_drift=1.0)
+    >>> rls = StuckActuatorRLS([[1.0, 1.0, 1.0]], settings, lookback=5)
+    >>> rng = np.random.default_rng(0)
+    >>> for k in range(200):
+    ...     u = 1.0 + 0.3 * rng.standard_normal(3)
+    ...     applied = u.copy()
+    ...     if k >= 30:
+    ...         applied[2] = 2.0
+    ...     w_hat = rls.update(u, [applied.sum()])
+    >>> np.round(w_hat, 1).tolist(), np.round(rls.positions, 1).tolist()
+    ([1.0, 1.0, 0.0], [0.0, 0.0, 2.0])
+    """
+
+    def __init__(self, B, settings: RLSSettings | None = None, w0=None, bounds=None,
+                 w_low: float = W_LOW, w_high: float = W_HIGH, lookback: int = LOOKBACK,
+                 w_measure: float = W_MEASURE):
+        settings = RLSSettings() if settings is None else settings
+        self.rls = EffectivenessRLS(B, dataclasses.replace(settings, estimate_bias=True), w0)
+        self.fast = EffectivenessRLS(B, dataclasses.replace(
+            settings, estimate_bias=True, forgetting=min(settings.forgetting, FAST_FORGETTING),
+            bias_drift=settings.bias_drift * FAST_DRIFT), w0)
+        self.settings = settings
+        self.B, self.n, self.m = self.rls.B, self.rls.n, self.rls.m
+        if not (0.0 <= w_low <= w_measure <= w_high <= 1.0 and w_low < w_high):
+            raise ValueError(f"w_low, w_measure, w_high must satisfy 0 <= w_low <= w_measure <= "
+                             f"w_high <= 1, w_low < w_high, got {w_low!r}, {w_measure!r}, "
+                             f"{w_high!r}")
+        if int(lookback) != lookback or lookback < 1:
+            raise ValueError(f"lookback must be an integer >= 1, got {lookback!r}")
+        self.w_low, self.w_measure, self.w_high = float(w_low), float(w_measure), float(w_high)
+        lo, hi = (-np.inf, np.inf) if bounds is None else bounds
+        self.lower = np.broadcast_to(np.asarray(lo, dtype=float), (self.m,)).copy()
+        self.upper = np.broadcast_to(np.asarray(hi, dtype=float), (self.m,)).copy()
+        norms = np.einsum("ij,ij->j", self.B, self.B)
+        # B_j^T / ||B_j||^2 per row j (a zero column has no position to find: 0)
+        self._project = np.divide(self.B.T, norms[:, None], out=np.zeros((self.m, self.n)),
+                                  where=norms[:, None] > 0.0)
+        start = self.rls.bias
+        self._history = deque([start] * int(lookback), maxlen=int(lookback))
+        self._reference = np.tile(start, (self.m, 1))
+        self.stuck = np.zeros(self.m, dtype=bool)
+        self._positions = np.zeros(self.m)
+        # the sum and the count of the position's values measured so far, per actuator
+        self._sum = np.zeros(self.m)
+        self._count = np.zeros(self.m)
+        # consecutive updates with the fast estimate at or below w_low, per actuator
+        self._quiet = np.zeros(self.m)
+
+    @property
+    def w(self) -> np.ndarray:
+        """The effectiveness estimate w_hat (m,), in [0, 1]."""
+        return self.rls.w
+
+    @property
+    def bias(self) -> np.ndarray:
+        """The estimate of d (n,): the slow force, stuck actuators' offsets included."""
+        return self.rls.bias
+
+    @property
+    def positions(self) -> np.ndarray:
+        """s_hat (m,): the position of each actuator taken as stuck, 0 for the others."""
+        return self._positions.copy()
+
+    @property
+    def resets(self) -> int:
+        """Covariance resets of the RLS so far."""
+        return self.rls.resets
+
+    def update(self, u, y) -> np.ndarray:
+        """Take one measurement y of the force produced by u; return the new estimate of w.
+
+        The RLS update is the paper's (:meth:`EffectivenessRLS.update
+        <pan_fmu.adaptation.estimation.EffectivenessRLS.update>`); then each actuator's state
+        (responding, neither, stuck) and position follow from w_hat and d_hat. A non-finite
+        ``u`` or ``y`` is skipped, as the RLS skips it.
+        """
+        w = self.rls.update(u, y)
+        fast = self.fast.update(u, y)
+        u = np.asarray(u, dtype=float).reshape(self.m)
+        if not (np.isfinite(u).all() and np.isfinite(np.asarray(y, dtype=float)).all()):
+            return w
+        force = self.rls.bias
+        responding = w >= self.w_high
+        self._reference[responding] = self._history[0]
+        self._history.append(force)
+        released = self.stuck & responding
+        self.stuck[released], self._positions[released] = False, 0.0
+        self._sum[responding], self._count[responding] = 0.0, 0.0
+        falling = ~self.stuck & (w <= self.w_measure)
+        if falling.any():
+            step = np.einsum("ji,ji->j", self._project[falling], force - self._reference[falling])
+            self._sum[falling] += step + w[falling] * u[falling]
+            self._count[falling] += 1.0
+        self._quiet = np.where(fast <= self.w_low, self._quiet + 1.0, 0.0)
+        found = ~self.stuck & ((w <= self.w_low) | (falling & (self._quiet >= FAST_STEPS)))
+        if found.any():
+            self.rls.theta[: self.m][found] = 0.0
+            w = self.rls.w
+            position = self._sum[found] / self._count[found]
+            self._positions[found] = np.clip(position, self.lower[found], self.upper[found])
+            self.stuck[found] = True
+        return w
+
+
+def make_estimator(B, settings: RLSSettings | None = None, w0=None, bounds=None):
+    """The estimator ``settings.estimator`` names: ``"paper"`` an
+    :class:`~pan_fmu.adaptation.estimation.EffectivenessRLS`, ``"stuck"`` a
+    :class:`StuckActuatorRLS` (``bounds`` = (umin, umax) clip its positions).
+
+    Examples
+    --------
+    >>> type(make_estimator([[1.0, 1.0]], RLSSettings(estimator="stuck"))).__name__
+    'StuckActuatorRLS'
+    >>> type(make_estimator([[1.0, 1.0]])).__name__
+    'EffectivenessRLS'
+    """
+    settings = RLSSettings() if settings is None else settings
+    if settings.estimator == "stuck":
+        return StuckActuatorRLS(B, settings, w0, bounds)
+    return EffectivenessRLS(B, settings, w0)
