@@ -4,6 +4,7 @@ FMU state, several instances, bad parameters, non-finite inputs, self-containmen
 from __future__ import annotations
 
 import ctypes
+import dataclasses
 import json
 import subprocess
 import sys
@@ -158,6 +159,11 @@ for _method in ALLOCATORS:
     CASES[f"Allocator_n3m6:{_method}"] = (
         lambda m=_method: VESSEL.make_allocator(m), allocator_inputs(3, 0.01), 0.2785,
         {"method": _method})
+
+
+_STUCK = VESSEL.replace(rls=dataclasses.replace(VESSEL.rls, estimator="stuck"))
+CASES["Allocator_n3m6:stuck"] = (lambda: _STUCK.make_allocator("pan"), allocator_inputs(3, 0.01),
+                                 0.2785, {"rls_estimator": "stuck"})
 
 
 def run_pair(path: Path, block, make_inputs, h, parameters, steps=60, seed=1):
@@ -376,6 +382,7 @@ def test_many_instances_of_one_fmu_one_after_another(fmus):
     ("Allocator_n1m3", "rls_forgetting", 1.5, "rls_forgetting"),
     ("Allocator_n1m3", "rls_forgetting", 0.0, "rls_forgetting"),
     ("Allocator_n1m3", "method", "simplex", "method"),
+    ("Allocator_n3m6", "rls_estimator", "kalman", "rls_estimator must be one of paper, stuck"),
     ("ScalarPlant", "fault_count", 99, "fault_count"),
     ("ScalarPlant", "fault_w", np.full((6, 3), 2.0), "fault_w"),
     ("DPController", "ref_time", [0.0, 0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0], "ref_time"),

@@ -11,12 +11,20 @@ the two parts are not identifiable alike:
 * **w is.** A stuck actuator does not respond to its command: the null-space excitation moves
   u_j, y does not follow, and the RLS of the paper drives w_hat_j to 0 (the excitation is what
   makes this identifiable; the twins of equal columns are told apart by it too). A complete
-  failure (w_j = 0) is the same fault as a stuck one at s_j = 0.
+  failure (w_j = 0) is the same fault as a stuck one at s_j = 0. The paper's RLS gets there
+  slowly on the vessel: its bias d drifts fast (to follow the current), so d takes most of
+  each prediction error and w learns only from what d cannot follow. A second, *fast* RLS on
+  the same data, with a bias that barely drifts and a shorter memory (``FAST_FORGETTING``,
+  ``FAST_DRIFT``), sees a non-responding actuator within seconds; it only decides (w_fast_j <=
+  ``w_low`` for ``FAST_STEPS`` updates while the paper's w_hat_j is already falling, <=
+  ``w_measure``) and its estimates are never output. When it decides, the paper's w_hat_j is
+  set to 0, the value the model gives a stuck actuator, and the RLS goes on from there (if j
+  does respond it drives w_hat_j back up).
 * **s is not, from y alone.** B s lies in the range of B: with m > n actuators any s in the
   null space of B is invisible, and on the vessel the estimated slow force d (the current)
   spans the whole range, so B s and d are one and the same constant to the regression. Two
   things make s identifiable here. First, the offset is attributed only to actuators that do
-  not respond (w_hat_j <= ``w_low``): s_j is then one number along the column B_j. Second, a
+  not respond (found as above): s_j is then one number along the column B_j. Second, a
   stick is a step while the current drifts slowly: the step of the unexplained force
   D = d_hat, from before the stick to when actuator j is found not responding, is
   B_j (s_j - w_hat_j u_j) plus the drift of the current over that interval, so
@@ -36,10 +44,10 @@ the two parts are not identifiable alike:
   different times, each step is its own.
 
 :class:`StuckActuatorRLS` is the paper's :class:`~pan_fmu.adaptation.estimation.EffectivenessRLS`
-with the bias d always estimated (on the scalar plant it holds B s and nothing else), followed by
-that bookkeeping; the RLS update itself is the paper's. Its ``positions`` are s_hat (0 for a
-responding actuator); the adaptive allocator allocates v - B s_hat among the responding
-actuators (:class:`~pan_fmu.adaptation.adaptive.AdaptiveAllocator`). An actuator found
+with the bias d always estimated (on the scalar plant it holds B s and nothing else), the fast
+RLS beside it, and that bookkeeping; each RLS update itself is the paper's. Its ``positions``
+are s_hat (0 for a responding actuator); the adaptive allocator allocates v - B s_hat among the
+responding actuators (:class:`~pan_fmu.adaptation.adaptive.AdaptiveAllocator`). An actuator found
 responding again (w_hat_j >= ``w_high``) is no longer taken as stuck.
 
 :func:`make_estimator` builds the estimator that ``RLSSettings.estimator`` names.
@@ -64,6 +72,10 @@ W_HIGH = 0.9
 LOOKBACK = 36
 #: w_hat_j at or below which the position of j is measured (averaged until j is found stuck)
 W_MEASURE = 0.8
+#: updates over which the position of j is measured, from the first at or below W_MEASURE
+MEASURE_STEPS = 36
+#: updates after the fall to W_MEASURE beyond which a stuck actuator's position is unknown (0)
+STALE_STEPS = 324
 #: forgetting factor of the fast shadow RLS that tells a non-responding actuator early
 FAST_FORGETTING = 0.95
 #: consecutive updates with the fast estimate at or below W_LOW that find an actuator stuck
@@ -143,6 +155,8 @@ class StuckActuatorRLS:
         self._count = np.zeros(self.m)
         # consecutive updates with the fast estimate at or below w_low, per actuator
         self._quiet = np.zeros(self.m)
+        # updates since w_hat_j fell to w_measure, per actuator
+        self._falling = np.zeros(self.m)
 
     @property
     def w(self) -> np.ndarray:
@@ -167,10 +181,10 @@ class StuckActuatorRLS:
     def update(self, u, y) -> np.ndarray:
         """Take one measurement y of the force produced by u; return the new estimate of w.
 
-        The RLS update is the paper's (:meth:`EffectivenessRLS.update
+        Both RLS updates are the paper's (:meth:`EffectivenessRLS.update
         <pan_fmu.adaptation.estimation.EffectivenessRLS.update>`); then each actuator's state
-        (responding, neither, stuck) and position follow from w_hat and d_hat. A non-finite
-        ``u`` or ``y`` is skipped, as the RLS skips it.
+        (responding, neither, stuck) and position follow from w_hat, the fast estimate and
+        d_hat (module doc). A non-finite ``u`` or ``y`` is skipped, as the RLS skips it.
         """
         w = self.rls.update(u, y)
         fast = self.fast.update(u, y)
@@ -184,17 +198,21 @@ class StuckActuatorRLS:
         released = self.stuck & responding
         self.stuck[released], self._positions[released] = False, 0.0
         self._sum[responding], self._count[responding] = 0.0, 0.0
+        self._falling[responding] = 0.0
         falling = ~self.stuck & (w <= self.w_measure)
-        if falling.any():
-            step = np.einsum("ji,ji->j", self._project[falling], force - self._reference[falling])
-            self._sum[falling] += step + w[falling] * u[falling]
-            self._count[falling] += 1.0
+        self._falling[falling] += 1.0
+        measure = falling & (self._count < MEASURE_STEPS)
+        if measure.any():
+            step = np.einsum("ji,ji->j", self._project[measure], force - self._reference[measure])
+            self._sum[measure] += step + w[measure] * u[measure]
+            self._count[measure] += 1.0
         self._quiet = np.where(fast <= self.w_low, self._quiet + 1.0, 0.0)
         found = ~self.stuck & ((w <= self.w_low) | (falling & (self._quiet >= FAST_STEPS)))
         if found.any():
             self.rls.theta[: self.m][found] = 0.0
             w = self.rls.w
-            position = self._sum[found] / self._count[found]
+            fresh = self._falling[found] <= STALE_STEPS
+            position = np.where(fresh, self._sum[found] / np.maximum(self._count[found], 1.0), 0.0)
             self._positions[found] = np.clip(position, self.lower[found], self.upper[found])
             self.stuck[found] = True
         return w

@@ -1,0 +1,150 @@
+"""The stuck-actuator estimator: identification in closed loop, the paper's estimator kept."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from pan_fmu.adaptation.estimation import EffectivenessRLS, RLSSettings
+from pan_fmu.adaptation.stuck import StuckActuatorRLS, make_estimator
+from pan_fmu.campaign.config import default_config
+from pan_fmu.campaign.report import reproduce_command
+from pan_fmu.campaign.runners import fault_schedule
+from pan_fmu.campaign.sampling import Fault
+from pan_fmu.experiment.settings import RunSettings
+from pan_fmu.loop import simulate_loop
+from pan_fmu.metrics import columns, estimation_error, fault_truth, summarize
+from pan_fmu.plants.faults import FaultEvent, FaultSchedule
+from pan_fmu.scenarios import VesselScenario
+from pan_fmu.vehicle import rls_settings
+
+#: thruster 4 stuck at -0.2642 of its bound from 106.1 s (a case of examples/campaign_vessel.toml)
+STUCK = Fault.from_token("4:stuck:-0.2642@106.132")
+
+
+def vessel(estimator: str, stop_time: float = 250.0) -> VesselScenario:
+    base = VesselScenario()
+    return base.replace(faults=fault_schedule([STUCK], 6), seed=865382, stop_time=stop_time,
+                        rls=dataclasses.replace(base.rls, estimator=estimator))
+
+
+def test_a_stuck_thruster_is_identified_in_closed_loop_effectiveness_and_position():
+    scenario = vessel("stuck")
+    result = simulate_loop(scenario, "pan")
+    w_hat, s_hat = columns(result, "allocator.w_hat"), columns(result, "allocator.s_hat")
+    assert w_hat[-1, 3] <= 0.1  # thruster 4 does not respond to its command
+    assert s_hat[-1, 3] == pytest.approx(STUCK.value, abs=0.1)  # and sits at its position
+    assert np.all(np.delete(s_hat[-1], 3) == 0.0)  # no other thruster is taken as stuck
+    assert np.all(np.delete(w_hat[-1], 3) > 0.9)
+    assert np.all(s_hat[result["time"] < STUCK.time] == 0.0)
+    summary = summarize(result, scenario)
+    assert summary["identified 1 (s)"] <= 100.0
+    # the paper's estimator finds w_hat_4 -> 0 too, but has no position: never identified
+    paper = summarize(simulate_loop(vessel("paper"), "pan"), vessel("paper"))
+    assert paper["identified 1 (s)"] == np.inf
+
+
+def test_the_allocator_allocates_what_the_stuck_thruster_does_not_produce():
+    scenario = vessel("stuck")
+    s_hat = columns(simulate_loop(scenario, "pan"), "allocator.s_hat")[-1]
+    assert s_hat[3] != 0.0
+    # a block that holds the estimates (thruster 4 stuck at s_hat[3], the others healthy)
+    allocator = scenario.replace(adaptive=False).make_allocator("pan")
+    allocator.estimator.rls.theta[:6] = [1.0, 1.0, 1.0, 0.0, 1.0, 1.0]
+    allocator.estimator._positions[:] = s_hat
+    v = np.array([0.004, -0.003, 0.001])
+    out = allocator.step(0.0, scenario.step, v, np.zeros(3))
+    assert out.s_hat.tolist() == s_hat.tolist()
+    # B diag(w_hat) u + B s_hat = v: the others produce what thruster 4 does not
+    achieved = scenario.B_matrix @ (out.w_hat * out.u + s_hat)
+    assert achieved == pytest.approx(v, rel=1e-9, abs=1e-12)
+    # the paper's allocator, the same w_hat and no position, counts on nothing stuck
+    paper = vessel("paper").replace(adaptive=False).make_allocator("pan")
+    paper.estimator.theta[:6] = [1.0, 1.0, 1.0, 0.0, 1.0, 1.0]
+    u = paper.step(0.0, scenario.step, v, np.zeros(3)).u
+    assert scenario.B_matrix @ (out.w_hat * u) == pytest.approx(v, rel=1e-9, abs=1e-12)
+
+
+def test_the_papers_estimator_is_unchanged_when_selected_bit_for_bit():
+    """The paper's scenario: w_hat of the loop is exactly a bare EffectivenessRLS fed the
+    loop's (u, y) pairs, and no actuator is ever taken as stuck."""
+    scenario = VesselScenario().replace(stop_time=120.0)
+    assert scenario.rls.estimator == "paper"
+    result = simulate_loop(scenario, "pan")
+    u, y = columns(result, "allocator.u"), columns(result, "observer.y")
+    w_hat = columns(result, "allocator.w_hat")
+    rls = EffectivenessRLS(scenario.B_matrix, scenario.rls)
+    replay = np.array([rls.update(u[k], y[k + 1]) for k in range(len(result) - 1)])
+    assert np.array_equal(replay, w_hat[1:])
+    assert not columns(result, "allocator.s_hat").any()
+
+
+def test_a_toy_plant_with_a_stuck_actuator():
+    rls = StuckActuatorRLS([[1.0, 1.0, 1.0]], RLSSettings(forgetting=0.98, bias_drift=1.0),
+                           bounds=(-5.0, 5.0), lookback=5)
+    rng = np.random.default_rng(3)
+    for k in range(300):
+        u = 1.0 + 0.3 * rng.standard_normal(3)
+        applied = np.where(np.arange(3) == 1, 1.5, u) if k >= 50 else u
+        rls.update(u, [applied.sum()])
+    assert rls.stuck.tolist() == [False, True, False]
+    assert rls.w[1] <= 0.1 and rls.positions[1] == pytest.approx(1.5, abs=0.1)
+    assert rls.positions[[0, 2]].tolist() == [0.0, 0.0]
+    w, positions = rls.w, rls.positions
+    assert rls.update([np.nan, 1.0, 1.0], [3.0]).tolist() == w.tolist()  # skipped
+    assert rls.positions.tolist() == positions.tolist()
+
+
+def test_the_estimator_is_chosen_and_validated_by_name():
+    assert type(make_estimator([[1.0, 1.0]])) is EffectivenessRLS
+    assert type(make_estimator([[1.0, 1.0]], RLSSettings(estimator="stuck"))) is StuckActuatorRLS
+    with pytest.raises(ValueError, match="estimator must be one of paper, stuck, got 'kalman'"):
+        RLSSettings(estimator="kalman")
+    with pytest.raises(ValueError, match="rls_estimator must be one of paper, stuck"):
+        rls_settings({"estimator": "kalman"}, "rls_")
+    with pytest.raises(ValueError, match="rls_estimator must be a string, got 3"):
+        rls_settings({"estimator": 3}, "rls_")
+    with pytest.raises(ValueError, match="campaign.estimator: 'kalman' is not one of paper"):
+        default_config("vessel", runs=1, estimator="kalman")
+    with pytest.raises(ValueError, match="estimator"):
+        RunSettings("vessel", estimator="kalman")
+    with pytest.raises(ValueError, match="w_low, w_measure, w_high"):
+        StuckActuatorRLS([[1.0, 1.0]], w_low=0.5, w_high=0.4)
+    with pytest.raises(ValueError, match="lookback"):
+        StuckActuatorRLS([[1.0, 1.0]], lookback=0)
+
+
+def test_the_estimator_reaches_the_runs_and_their_reproducing_commands():
+    config = default_config("vessel", runs=1, estimator="stuck")
+    assert config.estimator == "stuck"
+    settings = RunSettings("vessel", estimator="stuck")
+    assert settings.model.rls.estimator == "stuck"
+    assert settings.parameters()["allocator"]["rls_estimator"] == "stuck"
+    assert RunSettings("vessel").parameters()["allocator"]["rls_estimator"] == "paper"
+    row = {"scenario": "vessel", "allocator": "pan", "seed": "1", "faults": STUCK.token(),
+           "reference": "", "run_id": "00000-pan"}
+    assert "--estimator stuck" in reproduce_command(row, 557.0, "gauss-seidel", True, None,
+                                                    "stuck")
+    assert "--estimator" not in reproduce_command(row, 557.0, "gauss-seidel", True, None)
+
+
+def test_a_stuck_actuator_counts_as_w_zero_at_its_position():
+    faults = FaultSchedule.from_events(2, [FaultEvent(1.0, 1, 1.0, stuck_at=0.3)])
+    w, s = fault_truth(faults, np.array([0.0, 2.0]))
+    assert w.tolist() == [[1.0, 1.0], [1.0, 0.0]] and s.tolist() == [[0.0, 0.0], [0.0, 0.3]]
+    names = ["time", "allocator.w_hat[1]", "allocator.w_hat[2]", "plant.w[1]", "plant.w[2]"]
+    result = np.zeros(2, dtype=[(n, float) for n in names])
+    result["time"] = [0.0, 2.0]
+    result["allocator.w_hat[1]"], result["plant.w[1]"], result["plant.w[2]"] = 1.0, 1.0, 1.0
+    result["allocator.w_hat[2]"] = [1.0, 0.0]
+    assert estimation_error(result).tolist() == [0.0, 1.0]  # against the plant's w
+    assert estimation_error(result, faults).tolist() == [0.0, 0.0]  # no position to compare
+    with_position = np.zeros(2, dtype=result.dtype.descr + [("allocator.s_hat[1]", float),
+                                                            ("allocator.s_hat[2]", float)])
+    for name in names:
+        with_position[name] = result[name]
+    assert estimation_error(with_position, faults, 0.5).tolist() == [0.0, pytest.approx(0.6)]
+    with_position["allocator.s_hat[2]"] = [0.0, 0.3]
+    assert estimation_error(with_position, faults).tolist() == [0.0, 0.0]
