@@ -70,9 +70,10 @@ def test_exported_fmu_matches_the_library_step_for_step(export, case):
     n, m = vehicle.n, vehicle.m
     assert [k for k in kinds if kinds[k] == "input"] == names("v", n) + names("y", n)
     assert [k for k in kinds if kinds[k] == "output"] == (
-        names("u", m) + names("w_hat", m) + ["status", "iterations"])
+        names("u", m) + names("w_hat", m) + ["status", "iterations"] + names("s_hat", m))
     assert set(names("B", n, m) + names("umin", m) + names("w0", m)
-               + ["method", "adaptive", "rls_forgetting", "excitation"]) <= set(kinds)
+               + ["method", "adaptive", "rls_forgetting", "rls_estimator", "excitation"]
+               ) <= set(kinds)
     assert ("rate_limit[1]" in kinds) == (vehicle.rate_limit is not None)
 
     library = vehicle.make_allocator()
@@ -89,9 +90,8 @@ def test_exported_fmu_matches_the_library_step_for_step(export, case):
         y = vehicle.B @ (w * u)  # the force of the last command
         expected = library.step(k * step, step, v, y)
         fmu.step(k * step, step, v=v, y=y)
-        got = [fmu.get("u"), fmu.get("w_hat"), fmu.get("status"), fmu.get("iterations")]
-        for a, b in zip(got, (expected.u, expected.w_hat, expected.status, expected.iterations),
-                        strict=True):
+        got = [fmu.get(name) for name in expected._fields]
+        for a, b in zip(got, expected, strict=True):
             worst = max(worst, float(np.max(np.abs(a - b))))
         assert np.all(expected.u >= vehicle.umin) and np.all(expected.u <= vehicle.umax)
         u = expected.u
