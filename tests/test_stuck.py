@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -148,3 +151,16 @@ def test_a_stuck_actuator_counts_as_w_zero_at_its_position():
     assert estimation_error(with_position, faults, 0.5).tolist() == [0.0, pytest.approx(0.6)]
     with_position["allocator.s_hat[2]"] = [0.0, 0.3]
     assert estimation_error(with_position, faults).tolist() == [0.0, 0.0]
+
+
+def test_the_benchmark_prints_the_tables_per_estimator():
+    root = Path(__file__).resolve().parents[1]
+    script = [sys.executable, str(root / "benchmarks" / "stuck_estimator.py")]
+    proc = subprocess.run([*script, "--runs", "1"], cwd=root, capture_output=True, text=True,
+                          check=True)
+    assert "2 runs with faults (1 cases x pan, qp)" in proc.stdout
+    assert "| paper | effectiveness (2) |" in proc.stdout
+    assert "| stuck | effectiveness (2) |" in proc.stdout
+    bad = subprocess.run([*script, "--estimators", "kalman"], cwd=root, capture_output=True,
+                         text=True)
+    assert bad.returncode == 2 and "--estimators must name paper, stuck" in bad.stderr
