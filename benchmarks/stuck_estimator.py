@@ -9,10 +9,15 @@ the faults never identified in their window and the distribution of the times; t
 error of the estimates (``w err final``) over the runs with a stuck actuator and over those
 with losses only, and the final position error of each stuck actuator.
 
+With ``--bias-drift`` the RLS's ``bias_drift`` replaces the scenario's: how fast the bias
+estimate follows the current decides how far the healthy estimates sit below 1 (the table of
+the loss-only runs).
+
 Usage::
 
     python benchmarks/stuck_estimator.py                          # the vessel campaign, ~8 min
     python benchmarks/stuck_estimator.py --runs 10 --workers 2    # its first 10 cases
+    python benchmarks/stuck_estimator.py --bias-drift 2 --estimators paper --workers 2
 """
 
 from __future__ import annotations
@@ -29,16 +34,24 @@ from pan_fmu.campaign.config import load_config
 from pan_fmu.campaign.runners import scenario_of
 from pan_fmu.campaign.sampling import RunSpec, draw_runs
 from pan_fmu.loop import simulate_loop
-from pan_fmu.metrics import columns, summarize
+from pan_fmu.metrics import columns, fault_truth, summarize
 
 
-def measure(job: tuple[RunSpec, str]) -> dict:
-    """One run under one estimator: per fault its kind, identification time, position error."""
-    spec, estimator = job
+def measure(job: tuple[RunSpec, str, float | None]) -> dict:
+    """One run under one estimator (and bias drift, None: the scenario's): per fault its kind,
+    identification time and position error; the final errors of the healthy and of the faulty
+    actuators' w_hat (0 the target of a stuck one)."""
+    spec, estimator, bias_drift = job
     scenario = scenario_of(dataclasses.replace(spec, estimator=estimator))
+    if bias_drift is not None:
+        scenario = scenario.replace(rls=dataclasses.replace(scenario.rls, bias_drift=bias_drift))
     result = simulate_loop(scenario, spec.allocator)
     summary = summarize(result, scenario)
     s_hat = columns(result, "allocator.s_hat")[-1]
+    w_error = np.abs(columns(result, "allocator.w_hat")[-1]
+                     - fault_truth(scenario.faults, result["time"][-1:])[0][0])
+    faulty = np.zeros(w_error.size, dtype=bool)
+    faulty[[f.actuator - 1 for f in spec.faults]] = True
     faults = sorted(spec.faults, key=lambda f: f.time)
     instants = np.unique([f.time for f in faults]).tolist()  # the schedule's rows, one per time
     return {
@@ -48,6 +61,8 @@ def measure(job: tuple[RunSpec, str]) -> dict:
         "position errors": [abs(s_hat[f.actuator - 1] - f.value) for f in faults
                             if f.kind == "stuck"],
         "w err final": summary["w err final"],
+        "healthy error": float(w_error[~faulty].max(initial=0.0)),
+        "faulty error": float(w_error[faulty].max(initial=0.0)),
     }
 
 
@@ -79,6 +94,18 @@ def tables(results: dict[str, list[dict]], within: float) -> str:
             if errors:
                 lines.append(f"| {estimator} | {label} ({len(errors)}) | {_quantiles(errors)} | "
                              f"{sum(e > 0.1 for e in errors)} |")
+    lines += ["", "| estimator | loss-only runs | healthy w_hat within 0.02 of 1 | faulty within "
+              "0.05 | healthy error median | p90 | max | faulty error median | p90 | max |",
+              "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for estimator, runs in results.items():
+        losses = [r for r in runs if "stuck" not in r["kinds"]]
+        healthy = [r["healthy error"] for r in losses]
+        faulty = [r["faulty error"] for r in losses]
+        if losses:
+            lines.append(f"| {estimator} | {len(losses)} | "
+                         f"{np.mean(np.array(healthy) <= 0.02):.0%} | "
+                         f"{np.mean(np.array(faulty) <= 0.05):.0%} | {_quantiles(healthy)} | "
+                         f"{_quantiles(faulty)} |")
     lines += ["", "| estimator | stuck actuators | final position error median | p90 | max | "
               "above 0.1 |", "|---|---|---:|---:|---:|---:|"]
     for estimator, runs in results.items():
@@ -99,6 +126,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="comma-separated, of " + ", ".join(ESTIMATORS))
     parser.add_argument("--within", type=float, default=100.0,
                         help="the identification time that counts (s), default 100")
+    parser.add_argument("--bias-drift", type=float, default=None,
+                        help="the RLS's bias_drift instead of the scenario's")
     parser.add_argument("--workers", type=int, default=1, help="processes (default 1)")
     args = parser.parse_args(argv)
     estimators = args.estimators.split(",")
@@ -111,9 +140,11 @@ def main(argv: list[str] | None = None) -> int:
     results = {}
     with ProcessPoolExecutor(args.workers) as pool:
         for estimator in estimators:
-            results[estimator] = list(pool.map(measure, [(s, estimator) for s in specs]))
+            jobs = [(s, estimator, args.bias_drift) for s in specs]
+            results[estimator] = list(pool.map(measure, jobs))
+    drift = "" if args.bias_drift is None else f", RLS bias_drift {args.bias_drift:g}"
     print(f"{args.config}: {len(specs)} runs with faults ({config.runs} cases x "
-          f"{', '.join(config.allocators)}), in-process loop\n")
+          f"{', '.join(config.allocators)}), in-process loop{drift}\n")
     print(tables(results, args.within))
     return 0
 
