@@ -282,6 +282,7 @@ def test_simulate_fmu_with_csv_inputs(fmus, tmp_path):
 
 @pytest.mark.parametrize("name,steps_h,parameters", [
     ("Allocator_n3m6", 0.2785, {"method": "pan", "excitation": 0.05}),
+    ("Allocator_n3m6", 0.2785, {"method": "pan", "rls_estimator": "stuck"}),
     ("SupplyVessel", 0.2785, {"seed": 3}),
     ("ScalarPlant", 0.1, {"x0": 1.0}),
 ])
