@@ -4,6 +4,7 @@ FMU state, several instances, bad parameters, non-finite inputs, self-containmen
 from __future__ import annotations
 
 import ctypes
+import dataclasses
 import json
 import subprocess
 import sys
@@ -160,6 +161,11 @@ for _method in ALLOCATORS:
         {"method": _method})
 
 
+_STUCK = VESSEL.replace(rls=dataclasses.replace(VESSEL.rls, estimator="stuck"))
+CASES["Allocator_n3m6:stuck"] = (lambda: _STUCK.make_allocator("pan"), allocator_inputs(3, 0.01),
+                                 0.2785, {"rls_estimator": "stuck"})
+
+
 def run_pair(path: Path, block, make_inputs, h, parameters, steps=60, seed=1):
     """Step the FMU and the library block side by side; return the largest difference."""
     fmu = Instance(path)
@@ -276,6 +282,7 @@ def test_simulate_fmu_with_csv_inputs(fmus, tmp_path):
 
 @pytest.mark.parametrize("name,steps_h,parameters", [
     ("Allocator_n3m6", 0.2785, {"method": "pan", "excitation": 0.05}),
+    ("Allocator_n3m6", 0.2785, {"method": "pan", "rls_estimator": "stuck"}),
     ("SupplyVessel", 0.2785, {"seed": 3}),
     ("ScalarPlant", 0.1, {"x0": 1.0}),
 ])
@@ -376,6 +383,7 @@ def test_many_instances_of_one_fmu_one_after_another(fmus):
     ("Allocator_n1m3", "rls_forgetting", 1.5, "rls_forgetting"),
     ("Allocator_n1m3", "rls_forgetting", 0.0, "rls_forgetting"),
     ("Allocator_n1m3", "method", "simplex", "method"),
+    ("Allocator_n3m6", "rls_estimator", "kalman", "rls_estimator must be one of paper, stuck"),
     ("ScalarPlant", "fault_count", 99, "fault_count"),
     ("ScalarPlant", "fault_w", np.full((6, 3), 2.0), "fault_w"),
     ("DPController", "ref_time", [0.0, 0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0], "ref_time"),
