@@ -153,6 +153,8 @@ class EffectivenessRLS:
         self._phi = np.hstack([np.zeros((self.n, self.m)), np.eye(self.n)[:, : self.size - self.m]])
         self._forgetting_I = self.settings.forgetting * np.eye(self.n)
         self._drift = self.settings.bias_drift * np.eye(self.size - self.m)
+        self._no_positions = np.zeros(self.m)
+        self._no_positions.flags.writeable = False
         s = self.settings
         self._tuning = (self.scale, float(s.forgetting), self._forgetting_I, self._drift,
                         float(s.p0), float(s.p_min), float(s.p_max), float(s.jump_threshold),
@@ -165,8 +167,9 @@ class EffectivenessRLS:
 
     @property
     def positions(self) -> np.ndarray:
-        """Positions of stuck actuators (m,): zeros, the paper's model has no stuck actuator."""
-        return np.zeros(self.m)
+        """Positions of stuck actuators (m,): zeros (read-only), the paper's model has no stuck
+        actuator."""
+        return self._no_positions
 
     @property
     def bias(self) -> np.ndarray:

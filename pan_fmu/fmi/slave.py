@@ -387,7 +387,9 @@ class BlockSlave(Fmi2Slave):
         for name in self.output_names:
             if self.values[name].dtype.kind != "f":  # an Integer or Boolean output
                 continue
-            value = np.asarray(getattr(outputs, name), dtype=float)
+            value = getattr(outputs, name)
+            if not isinstance(value, np.ndarray):
+                value = np.asarray(value, dtype=float)
             if not all_finite(value.ravel()):
                 bad += _non_finite_elements(name, value)
         return bad
