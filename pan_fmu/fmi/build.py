@@ -140,8 +140,10 @@ def _repack(fmu: Path, front: Path | None, cache: list[Path]) -> None:
             target.writestr(f"binaries/linux64/{INNER_BINARY}" if inner else item.filename, data)
         if front is not None:
             target.write(front, binary)
-        for path in cache:
-            target.write(path, f"resources/pan_fmu/{path.relative_to(PACKAGE_DIR).as_posix()}")
+        for path in cache:  # stored, not deflated: twice the size, half the time to unpack,
+            # and a master unpacks every FMU of its system for every run
+            target.write(path, f"resources/pan_fmu/{path.relative_to(PACKAGE_DIR).as_posix()}",
+                         compress_type=zipfile.ZIP_STORED)
         if cache:
             target.writestr(f"resources/pan_fmu/{compiled.CACHE_RECORD}", compiled.cache_target())
     rebuilt.replace(fmu)
