@@ -184,12 +184,6 @@ class EffectivenessRLS:
         self.jump_count = 0
         self.resets += 1
 
-    def regressor(self, u: np.ndarray) -> np.ndarray:
-        """The scaled regressor [B diag(u), I] / max|B| (n, size)."""
-        phi = self._phi.copy()
-        np.multiply(self._Bs, u, out=phi[:, : self.m])
-        return phi
-
     def update(self, u, y) -> np.ndarray:
         """Take one measurement y of the force produced by u; return the new estimate of w.
 
