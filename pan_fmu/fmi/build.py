@@ -6,7 +6,9 @@ resources (so the FMU needs only NumPy and SciPy in its Python), with FMU state 
 serialisation declared, and with a record of the Python that built it
 (``resources/pan_fmu_python.txt``: executable, libpython, version). It then installs the native
 front ``front.c`` (compiled with the system C compiler) as the FMU's Linux binary, PythonFMU's own
-binary beside it, and checks the result with ``fmpy.validation.validate_fmu``. The front starts
+binary beside it, adds the compiled kernels' numba cache to the FMU's copy of the package
+(:func:`kernel_cache`, :mod:`pan_fmu.compiled`), and checks the result with
+``fmpy.validation.validate_fmu``. The front starts
 the recorded Python in a host process that has none (``PAN_FMU_PYTHON`` names another one; see
 the front's source and docs/hosts.md).
 
@@ -149,8 +151,7 @@ def _repack(fmu: Path, front: Path | None, cache: list[Path]) -> None:
     rebuilt.replace(fmu)
 
 
-def build_fmu(script: Path, out_dir: Path, front: Path | None = None,
-              cache: list[Path] | None = None) -> Path:
+def build_fmu(script: Path, out_dir: Path, front: Path | None = None) -> Path:
     """Build one FMU from a slave script.
 
     Parameters
@@ -161,8 +162,6 @@ def build_fmu(script: Path, out_dir: Path, front: Path | None = None,
         Folder that receives ``<ModelName>.fmu``.
     front : pathlib.Path, optional
         The compiled native front (:func:`compile_front`); None keeps PythonFMU's binary.
-    cache : list of pathlib.Path, optional
-        The kernels' cache files to ship (:func:`kernel_cache`); default: computed here.
 
     Returns
     -------
@@ -184,7 +183,7 @@ def build_fmu(script: Path, out_dir: Path, front: Path | None = None,
         fmu = FmuBuilder.build_FMU(script, dest=out_dir, project_files=[package, record],
                                    canGetAndSetFMUstate=True, canSerializeFMUstate=True)
     fmu = Path(fmu)
-    _repack(fmu, front, kernel_cache() if cache is None else cache)
+    _repack(fmu, front, kernel_cache())
     problems = validate_fmu(str(fmu))
     if problems:
         raise RuntimeError(f"{fmu.name} is not valid: " + "; ".join(problems))
