@@ -63,7 +63,7 @@ def _jit_default() -> str:
     record = PACKAGE / CACHE_RECORD
     try:
         return "1" if record.read_text() == cache_target() else "0"
-    except (OSError, ImportError):  # no cache shipped, or no numba
+    except Exception:  # no cache shipped, no numba, or a numba that cannot start: uncompiled
         return "0"
 
 
