@@ -63,10 +63,13 @@ def dask_client(workers: int = 2, scheduler: str | None = None) -> Iterator[Any]
         return
     if workers < 1:
         raise ValueError(f"workers: must be >= 1, got {workers}")
-    # one task at a time per worker: a worker that dies takes only its own run with it
+    # one task at a time per worker: a worker that dies takes only its own run with it. Dask's
+    # own log lines, errors included, are silenced: the campaign reports the failure of every
+    # run itself (its summary row), and a worker busy with a run when the cluster closes after
+    # Ctrl-C would print the traceback of its lost heartbeat
     with (dask.config.set({"distributed.scheduler.worker-saturation": 1.0}),
           LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                       dashboard_address=None, silence_logs=logging.ERROR,
+                       dashboard_address=None, silence_logs=logging.CRITICAL,
                        env=WORKER_ENV) as cluster,
           Client(cluster) as client):
         yield client
