@@ -149,16 +149,16 @@ class EffectivenessRLS:
         self.P = self.settings.p0 * np.eye(self.size)
         self.jump_count = 0
         self.resets = 0
-        # constant parts of the update: the identity block of the regressor, lambda I, the drift
-        self._phi = np.hstack([np.zeros((self.n, self.m)), np.eye(self.n)[:, : self.size - self.m]])
-        self._forgetting_I = self.settings.forgetting * np.eye(self.n)
-        self._drift = self.settings.bias_drift * np.eye(self.size - self.m)
         self._no_positions = np.zeros(self.m)
         self._no_positions.flags.writeable = False
+        # constant parts of the update: the identity block of the regressor, and the arguments
+        # of rls_step after u and y (lambda I and the drift among them), typed once
+        self._phi = np.hstack([np.zeros((self.n, self.m)), np.eye(self.n)[:, : self.size - self.m]])
         s = self.settings
-        self._tuning = (self.scale, float(s.forgetting), self._forgetting_I, self._drift,
-                        float(s.p0), float(s.p_min), float(s.p_max), float(s.jump_threshold),
-                        float(s.jump_floor), int(s.jump_steps), float(s.min_regressor))
+        self._tuning = (self.scale, float(s.forgetting), s.forgetting * np.eye(self.n),
+                        s.bias_drift * np.eye(self.size - self.m), float(s.p0), float(s.p_min),
+                        float(s.p_max), float(s.jump_threshold), float(s.jump_floor),
+                        int(s.jump_steps), float(s.min_regressor))
 
     @property
     def w(self) -> np.ndarray:
