@@ -23,28 +23,12 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-from fmpy import extract, read_model_description
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from fmus import CASES, _stats, input_layout, rows, time_block  # noqa: E402
 from loop import loop_inputs, pan_fixed_w  # noqa: E402
-from test_native_hosts import EMPTY_ENV, compile_host  # noqa: E402
-
-
-def host_spec(path: Path, fmu: Path, unzip: Path, h: float, inputs: np.ndarray) -> Path:
-    """The C host's spec of one run of ``fmu`` on ``inputs`` (one row per step)."""
-    md = read_model_description(str(fmu))
-    real = [v for v in md.modelVariables if v.type == "Real"]
-    ins = [v.valueReference for v in real if v.causality == "input"]
-    outs = [v.valueReference for v in real if v.causality == "output"]
-    lines = [f"dir {unzip}", f"id {md.coSimulation.modelIdentifier}", f"guid {md.guid}",
-             "time kh", f"step {h!r}", f"steps {len(inputs)}",
-             f"inputs {len(ins)} " + " ".join(map(str, ins)),
-             f"outputs {len(outs)} " + " ".join(map(str, outs))]
-    lines += ["row " + " ".join(repr(float(x)) for x in row) for row in inputs]
-    path.write_text("\n".join(lines) + "\n")
-    return path
+from test_native_hosts import EMPTY_ENV, Run, compile_host  # noqa: E402
 
 
 def host_run(host: Path, specs: list[Path], timing: Path) -> dict[int, list[float]] | None:
@@ -81,10 +65,9 @@ def main() -> int:
             model = scenarios[scenario]
             layout = input_layout(fmus[name])
             inputs = rows(recorded[scenario][role][: args.steps], layout)
-            unzip = scratch / name
-            extract(str(fmus[name]), str(unzip))
-            specs.append(host_spec(scratch / f"{name}.txt", fmus[name], unzip, model.step,
-                                   inputs))
+            run = Run(fmus[name], scratch / name, steps=len(inputs))
+            run.rows = inputs  # the closed loop's, in place of the test's random ones
+            specs.append(run.spec(scratch / f"{name}.txt"))
             library[name] = _stats(time_block(model.blocks("pan")[role], model.step, inputs,
                                               layout))
         samples: dict[int, list[float]] = {}
