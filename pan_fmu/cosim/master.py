@@ -12,7 +12,9 @@ value also reaches the FMUs behind a chain of direct feedthrough. Communication 
   have just produced.
 
 Per FMU and step there is one vectorised ``fmi2SetReal`` (connected inputs) and one
-``fmi2GetReal`` (connected and recorded real outputs), on buffers allocated once. An FMU call
+``fmi2GetReal`` (connected and recorded real outputs), on buffers allocated once, made through
+the ctypes functions FMPy has typed (``FMU2Slave.dll``) without FMPy's per-call wrapper, whose
+status check is done here. An FMU call
 that fails stops the run with a :class:`CosimError` naming the FMU, the call and the time; it
 carries the rows recorded so far in ``.result``.
 """
@@ -29,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 from fmpy import read_model_description
-from fmpy.fmi1 import calloc, free
+from fmpy.fmi1 import FMICallException, calloc, free
 from fmpy.fmi2 import (
     FMU2Slave,
     fmi2CallbackAllocateMemoryTYPE,
@@ -51,7 +53,7 @@ ALGORITHMS = ("jacobi", "gauss-seidel")
 #: most communication steps of one run (the record holds every one of them in memory)
 MAX_STEPS = 1_000_000
 _LOG_LINES = 5
-_ERROR, _FATAL = 3, 4  # fmi2Error, fmi2Fatal
+_WARNING, _ERROR, _FATAL = 1, 3, 4  # fmi2Warning, fmi2Error, fmi2Fatal
 #: the last log messages of each FMU instance, by instance name
 _LOGS: dict[str, deque[str]] = {}
 
@@ -183,32 +185,39 @@ class _Slave:
         self.int_vr, self.int_buf, self.int_values = _buffers(self, integers, ctypes.c_int)
         self.bool_vr, self.bool_buf, self.bool_values = _buffers(self, booleans, ctypes.c_int)
         self.discrete_slots = discrete_slots
+        self.native = {name: getattr(self.fmu.dll, name) for name in (
+            "fmi2SetReal", "fmi2DoStep", "fmi2GetReal", "fmi2GetInteger", "fmi2GetBoolean")}
+
+    def _checked(self, status: int) -> None:
+        """Raise FMPy's FMICallException for a status worse than fmi2Warning (FMPy's check)."""
+        if status > _WARNING:
+            raise FMICallException(function=self.call, status=status)
 
     def set_inputs(self, bus: np.ndarray) -> None:
         if len(self.in_sources):
             np.take(bus, self.in_sources, out=self.in_values)
             self.call = "fmi2SetReal"
-            self.fmu.fmi2SetReal(self.fmu.component, self.in_vr, len(self.in_sources),
-                                 self.in_buf)
+            self._checked(self.native["fmi2SetReal"](self.fmu.component, self.in_vr,
+                                                     len(self.in_sources), self.in_buf))
 
     def step(self, time: float, step_size: float) -> None:
         self.call = "fmi2DoStep"
-        self.fmu.fmi2DoStep(self.fmu.component, time, step_size, fmi2True)
+        self._checked(self.native["fmi2DoStep"](self.fmu.component, time, step_size, fmi2True))
 
     def get_outputs(self, bus: np.ndarray, discrete_bus: np.ndarray) -> None:
         if len(self.out_values):
             self.call = "fmi2GetReal"
-            self.fmu.fmi2GetReal(self.fmu.component, self.out_vr, len(self.out_values),
-                                 self.out_buf)
+            self._checked(self.native["fmi2GetReal"](self.fmu.component, self.out_vr,
+                                                     len(self.out_values), self.out_buf))
             bus[self.real_slots] = self.out_values
         if len(self.int_values):
             self.call = "fmi2GetInteger"
-            self.fmu.fmi2GetInteger(self.fmu.component, self.int_vr, len(self.int_values),
-                                    self.int_buf)
+            self._checked(self.native["fmi2GetInteger"](self.fmu.component, self.int_vr,
+                                                        len(self.int_values), self.int_buf))
         if len(self.bool_values):
             self.call = "fmi2GetBoolean"
-            self.fmu.fmi2GetBoolean(self.fmu.component, self.bool_vr, len(self.bool_values),
-                                    self.bool_buf)
+            self._checked(self.native["fmi2GetBoolean"](self.fmu.component, self.bool_vr,
+                                                        len(self.bool_values), self.bool_buf))
         if len(self.int_values) or len(self.bool_values):
             discrete_bus[self.discrete_slots] = np.concatenate(
                 (self.int_values, self.bool_values))

@@ -27,6 +27,12 @@
  *    non-ASCII characters, '%' or spaces work.
  * 4. Exit. PythonFMU's binary frees a static twice when the process exits (see
  *    release_python_state()); the front keeps that from happening.
+ * 5. Variables without Python. PythonFMU answers every fmi2Get/SetReal and Integer with a call
+ *    into the Python slave (the GIL, lists of Python numbers, the slave's lookup): 5 to 10 us
+ *    of a step that is often not much longer. Right after each fmi2Instantiate and fmi2Reset
+ *    the front asks the slave where its variables live (pan_fmu.fmi.slave.claim_memory_table)
+ *    and answers those calls from that table, in place, when every value reference of the call
+ *    has an entry; any other call goes to PythonFMU as before (see memory_get, memory_set).
  */
 
 #define _GNU_SOURCE
@@ -34,6 +40,7 @@
 #include <limits.h>
 #include <pthread.h>
 #include <stdarg.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -50,8 +57,18 @@
 #endif
 #define MESSAGE_SIZE 4096
 
+/* One entry of the slave's memory table (pan_fmu.fmi.slave.MEMORY_ENTRY), by value reference */
+typedef struct {
+    uint64_t address; /* of the float64 (Real) or int64 (Integer) element */
+    int64_t kind;     /* MEMORY_* flags below; 0: no entry, the call goes through Python */
+} MemoryEntry;
+
+enum { MEMORY_REAL = 1, MEMORY_INTEGER = 2, MEMORY_SETTABLE = 4 };
+
 typedef struct {
     fmi2Component inner;
+    MemoryEntry* memory; /* the slave's memory table, or NULL: every call goes through Python */
+    size_t memory_count;
     const fmi2CallbackFunctions* host;
     fmi2CallbackFunctions callbacks; /* passed to the inner binary; outlives every call */
     fmi2Boolean loggingOn;
@@ -453,6 +470,97 @@ static void release_python_state(void)
 }
 
 /* ---------------------------------------------------------------------------------------------
+ * 5. variables without Python
+ */
+
+/* The memory table of the slave PythonFMU has just constructed on this thread (after its
+ * fmi2Instantiate or fmi2Reset returned), or none: any failure leaves every call to Python. */
+static void memory_bind(Front* front)
+{
+    free(front->memory);
+    front->memory = NULL;
+    front->memory_count = 0;
+    int (*ensure)(void) = (int (*)(void))dlsym(RTLD_DEFAULT, "PyGILState_Ensure");
+    void (*release)(int) = (void (*)(int))dlsym(RTLD_DEFAULT, "PyGILState_Release");
+    void* (*import)(const char*) = (void* (*)(const char*))dlsym(RTLD_DEFAULT,
+                                                                 "PyImport_ImportModule");
+    void* (*attribute)(void*, const char*) =
+        (void* (*)(void*, const char*))dlsym(RTLD_DEFAULT, "PyObject_GetAttrString");
+    void* (*call)(void*, void*) = (void* (*)(void*, void*))dlsym(RTLD_DEFAULT,
+                                                                 "PyObject_CallObject");
+    int (*as_bytes)(void*, char**, ssize_t*) =
+        (int (*)(void*, char**, ssize_t*))dlsym(RTLD_DEFAULT, "PyBytes_AsStringAndSize");
+    void (*decref)(void*) = (void (*)(void*))dlsym(RTLD_DEFAULT, "Py_DecRef");
+    void (*clear)(void) = (void (*)(void))dlsym(RTLD_DEFAULT, "PyErr_Clear");
+    if (!ensure || !release || !import || !attribute || !call || !as_bytes || !decref || !clear)
+        return;
+    int gil = ensure();
+    void* module = import("pan_fmu.fmi.slave");
+    void* claim = module ? attribute(module, "claim_memory_table") : NULL;
+    void* table = claim ? call(claim, NULL) : NULL;
+    char* data = NULL;
+    ssize_t size = 0;
+    if (table != NULL && as_bytes(table, &data, &size) == 0 && size > 0
+        && size % (ssize_t)sizeof(MemoryEntry) == 0) {
+        front->memory = (MemoryEntry*)malloc((size_t)size);
+        if (front->memory != NULL) {
+            memcpy(front->memory, data, (size_t)size);
+            front->memory_count = (size_t)size / sizeof(MemoryEntry);
+        }
+    }
+    if (table) decref(table);
+    if (claim) decref(claim);
+    if (module) decref(module);
+    clear();
+    release(gil);
+}
+
+/* Whether every one of vr has a table entry with all the flags of kind. */
+static int memory_has(const Front* front, const fmi2ValueReference vr[], size_t nvr, int64_t kind)
+{
+    if (front->memory == NULL || (vr == NULL && nvr > 0)) return 0;
+    for (size_t i = 0; i < nvr; ++i) {
+        if (vr[i] >= front->memory_count || (front->memory[vr[i]].kind & kind) != kind) return 0;
+    }
+    return 1;
+}
+
+#define ELEMENT(front, vr, type) ((type*)(uintptr_t)(front)->memory[vr].address)
+
+/* Read (write) the elements in place, as the slave's get_real (set_real) would; 0 if the call
+ * must go through Python. */
+static int memory_get_real(const Front* f, const fmi2ValueReference vr[], size_t n, fmi2Real v[])
+{
+    if (!memory_has(f, vr, n, MEMORY_REAL)) return 0;
+    for (size_t i = 0; i < n; ++i) v[i] = *ELEMENT(f, vr[i], double);
+    return 1;
+}
+
+static int memory_set_real(const Front* f, const fmi2ValueReference vr[], size_t n,
+                           const fmi2Real v[])
+{
+    if (!memory_has(f, vr, n, MEMORY_REAL | MEMORY_SETTABLE)) return 0;
+    for (size_t i = 0; i < n; ++i) *ELEMENT(f, vr[i], double) = v[i];
+    return 1;
+}
+
+static int memory_get_integer(const Front* f, const fmi2ValueReference vr[], size_t n,
+                              fmi2Integer v[])
+{
+    if (!memory_has(f, vr, n, MEMORY_INTEGER)) return 0;
+    for (size_t i = 0; i < n; ++i) v[i] = (fmi2Integer)*ELEMENT(f, vr[i], int64_t);
+    return 1;
+}
+
+static int memory_set_integer(const Front* f, const fmi2ValueReference vr[], size_t n,
+                              const fmi2Integer v[])
+{
+    if (!memory_has(f, vr, n, MEMORY_INTEGER | MEMORY_SETTABLE)) return 0;
+    for (size_t i = 0; i < n; ++i) *ELEMENT(f, vr[i], int64_t) = v[i];
+    return 1;
+}
+
+/* ---------------------------------------------------------------------------------------------
  * 2. statuses
  */
 
@@ -580,6 +688,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     front->inner = inner(instanceName, fmuType, fmuGUID, location, &front->callbacks, visible,
                          fmi2True);
     release_python_state();
+    if (front->inner != NULL) memory_bind(front);
     pthread_mutex_unlock(&load_lock);
     if (front->inner == NULL) {
         remove_alias(front);
@@ -596,6 +705,7 @@ void fmi2FreeInstance(fmi2Component c)
     if (front == NULL) return;
     if (inner != NULL) inner(front->inner);
     remove_alias(front);
+    free(front->memory);
     free(front);
 }
 
@@ -611,6 +721,35 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
 
 #define C (((Front*)c)->inner)
 
+/* A getter or setter answered from the memory table when it can be (memory), else forwarded. */
+#define FORWARD_UNLESS(memory, name, params, args)                                      \
+    fmi2Status name params                                                              \
+    {                                                                                   \
+        Front* front = (Front*)c;                                                       \
+        if (front != NULL && !front->fatal && memory(front, vr, nvr, v)) return fmi2OK; \
+        name##TYPE* inner = INNER(name);                                                \
+        if (front == NULL || inner == NULL) return fmi2Error;                           \
+        if (front->fatal) return refused(front, #name);                                 \
+        front->worst = fmi2OK;                                                          \
+        return merged(front, inner args);                                               \
+    }
+
+/* PythonFMU's reset constructs a new Python slave: the old table goes, the new one is read. */
+fmi2Status fmi2Reset(fmi2Component c)
+{
+    Front* front = (Front*)c;
+    fmi2ResetTYPE* inner = INNER(fmi2Reset);
+    if (front == NULL || inner == NULL) return fmi2Error;
+    if (front->fatal) return refused(front, "fmi2Reset");
+    free(front->memory);
+    front->memory = NULL;
+    front->memory_count = 0;
+    front->worst = fmi2OK;
+    fmi2Status status = merged(front, inner(C));
+    if (status <= fmi2Warning) memory_bind(front);
+    return status;
+}
+
 FORWARD(fmi2SetupExperiment,
         (fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance, fmi2Real startTime,
          fmi2Boolean stopTimeDefined, fmi2Real stopTime),
@@ -618,24 +757,25 @@ FORWARD(fmi2SetupExperiment,
 FORWARD(fmi2EnterInitializationMode, (fmi2Component c), (C))
 FORWARD(fmi2ExitInitializationMode, (fmi2Component c), (C))
 FORWARD(fmi2Terminate, (fmi2Component c), (C))
-FORWARD(fmi2Reset, (fmi2Component c), (C))
-FORWARD(fmi2GetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real v[]),
-        (C, vr, nvr, v))
-FORWARD(fmi2GetInteger,
-        (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer v[]),
-        (C, vr, nvr, v))
+FORWARD_UNLESS(memory_get_real, fmi2GetReal,
+               (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real v[]),
+               (C, vr, nvr, v))
+FORWARD_UNLESS(memory_get_integer, fmi2GetInteger,
+               (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer v[]),
+               (C, vr, nvr, v))
 FORWARD(fmi2GetBoolean,
         (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean v[]),
         (C, vr, nvr, v))
 FORWARD(fmi2GetString,
         (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String v[]),
         (C, vr, nvr, v))
-FORWARD(fmi2SetReal,
-        (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real v[]),
-        (C, vr, nvr, v))
-FORWARD(fmi2SetInteger,
-        (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer v[]),
-        (C, vr, nvr, v))
+FORWARD_UNLESS(memory_set_real, fmi2SetReal,
+               (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real v[]),
+               (C, vr, nvr, v))
+FORWARD_UNLESS(memory_set_integer, fmi2SetInteger,
+               (fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                const fmi2Integer v[]),
+               (C, vr, nvr, v))
 FORWARD(fmi2SetBoolean,
         (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean v[]),
         (C, vr, nvr, v))

@@ -44,7 +44,9 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import json
+import threading
 import warnings
+import weakref
 from functools import partial
 from typing import Any, ClassVar
 from xml.etree.ElementTree import Element, SubElement
@@ -71,6 +73,14 @@ __all__ = [
 
 #: the format tag of a serialised FMU state
 STATE_FORMAT = "pan-fmu-state/1"
+
+#: one entry of the table of :meth:`BlockSlave.memory_table`, indexed by value reference
+MEMORY_ENTRY = np.dtype([("address", "<u8"), ("kind", "<i8")])
+#: kinds of a memory table entry (bit flags): a float64 Real, an int64 Integer, settable
+MEMORY_REAL, MEMORY_INTEGER, MEMORY_SETTABLE = 1, 2, 4
+
+#: thread id -> the slave last constructed on that thread (see :func:`claim_memory_table`)
+_CONSTRUCTED: dict[int, weakref.ref] = {}
 
 #: a unit name, None for a variable without a unit, one name per column (last index), or an
 #: array of names of the variable's shape (one per element)
@@ -213,6 +223,9 @@ class BlockSlave(Fmi2Slave):
         #: (type, value references) -> their variables and the runs of consecutive elements
         #: they read (see :meth:`_variables`), for the lists a host has asked for
         self._lists: dict[tuple[type, tuple[int, ...]], tuple[list, list]] = {}
+        #: value references of the fixed parameters (set only through :meth:`_set_fixed`)
+        self._fixed: set[int] = set()
+        _CONSTRUCTED[threading.get_ident()] = weakref.ref(self)
 
     # --- declaring variables -------------------------------------------------------------------
 
@@ -310,8 +323,37 @@ class BlockSlave(Fmi2Slave):
             )
             self.register_variable(variable, nested=False)
             self._element_of[variable.value_reference] = (flat, position)
+            if fixed:
+                self._fixed.add(variable.value_reference)
             if units[index] is not None:
                 self.units[element] = units[index]
+
+    def memory_table(self) -> bytes:
+        """Where each variable's value lives, for the FMU's native front.
+
+        The front answers ``fmi2GetReal``, ``fmi2SetReal``, ``fmi2GetInteger`` and
+        ``fmi2SetInteger`` from this table, in C, without calling into Python: a call whose
+        value references all have an entry of the call's type (and, for a setter, the settable
+        flag) reads or writes the elements in place, which is what :meth:`get_real` and
+        :meth:`set_real` do; any other call (a fixed parameter, an unknown reference, a
+        Boolean or String) goes to those methods. The table is valid while this instance
+        lives: the arrays behind it are only ever written in place.
+
+        Returns
+        -------
+        bytes
+            One :data:`MEMORY_ENTRY` (address of the element, kind: :data:`MEMORY_REAL` or
+            :data:`MEMORY_INTEGER`, plus :data:`MEMORY_SETTABLE`; kind 0: no entry) per value
+            reference from 0 to the largest.
+        """
+        table = np.zeros(max(self.vars, default=-1) + 1, dtype=MEMORY_ENTRY)
+        for vr, (flat, position) in self._element_of.items():
+            kind = {np.dtype(np.float64): MEMORY_REAL,
+                    np.dtype(np.int64): MEMORY_INTEGER}.get(flat.dtype, 0)
+            if kind and flat.flags.c_contiguous and flat.flags.writeable:
+                settable = 0 if vr in self._fixed else MEMORY_SETTABLE
+                table[vr] = (flat.ctypes.data + position * flat.itemsize, kind | settable)
+        return table.tobytes()
 
     def _set_fixed(self, array: np.ndarray, index: tuple[int, ...], element: str,
                    value: Any) -> None:
@@ -609,6 +651,17 @@ class BlockSlave(Fmi2Slave):
         for parent in (outputs, initial):
             parent[:] = sorted(parent, key=lambda node: int(node.get("index")))
         return structure
+
+
+def claim_memory_table() -> bytes:
+    """The :meth:`BlockSlave.memory_table` of the slave last constructed on this thread.
+
+    The FMU's native front calls it right after PythonFMU's ``fmi2Instantiate`` (or
+    ``fmi2Reset``) returned, on the same thread, to learn where the new instance keeps its
+    variables; empty bytes (every call then goes through Python) if there is none.
+    """
+    slave = _CONSTRUCTED.pop(threading.get_ident(), lambda: None)()
+    return b"" if slave is None else slave.memory_table()
 
 
 def scenario_experiment(scenario: Any) -> DefaultExperiment:

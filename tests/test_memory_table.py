@@ -1,0 +1,150 @@
+"""The native front answers fmi2Get/SetReal and Integer from the slave's memory table.
+
+An FMU with the front and the same FMU with PythonFMU's binary alone (every call through the
+Python slave) must give the same values, bit for bit, through a run, a reset and the calls
+the table does not serve (a fixed parameter after initialisation, an unknown reference).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import importlib.util
+import shutil
+import threading
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import FMU2Slave
+
+from pan_fmu.fmi import slave as slave_module
+from pan_fmu.fmi.slave import MEMORY_ENTRY, MEMORY_INTEGER, MEMORY_REAL, MEMORY_SETTABLE
+
+STEPS = 40
+
+
+def _without_front(fmu: Path, folder: Path) -> Path:
+    """A copy of ``fmu`` whose binary is PythonFMU's own (the one the front loads)."""
+    identifier = read_model_description(str(fmu)).coSimulation.modelIdentifier
+    target = folder / f"{fmu.stem}_pythonfmu.fmu"
+    front = f"binaries/linux64/{identifier}.so"
+    with zipfile.ZipFile(fmu) as source, zipfile.ZipFile(target, "w") as copy:
+        inner = source.read("binaries/linux64/pythonfmu-export.so")
+        for item in source.infolist():
+            copy.writestr(item, inner if item.filename == front else source.read(item))
+    return target
+
+
+class _Driven:
+    """One instance of an FMU, driven through FMPy's FMU2Slave."""
+
+    def __init__(self, fmu: Path, name: str):
+        md = read_model_description(str(fmu))
+        self.folder = extract(str(fmu))
+        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self.folder, instanceName=name,
+                             modelIdentifier=md.coSimulation.modelIdentifier)
+        self.variables = md.modelVariables
+        self.inputs = [v.valueReference for v in md.modelVariables if v.causality == "input"]
+        self.reals = [v.valueReference for v in md.modelVariables if v.type == "Real"]
+        self.integers = [v.valueReference for v in md.modelVariables if v.type == "Integer"]
+        self.fmu.instantiate()
+        self.start()
+
+    def start(self) -> None:
+        self.fmu.setupExperiment(startTime=0.0)
+        self.fmu.enterInitializationMode()
+        self.fmu.exitInitializationMode()
+
+    def run(self, inputs: np.ndarray, h: float) -> list[tuple[list[float], list[int]]]:
+        seen = []
+        for k, row in enumerate(inputs):
+            self.fmu.setReal(self.inputs, row.tolist())
+            self.fmu.doStep(k * h, h)
+            seen.append((self.fmu.getReal(self.reals), self.fmu.getInteger(self.integers)))
+        return seen
+
+    def close(self) -> None:
+        self.fmu.terminate()
+        self.fmu.freeInstance()
+        shutil.rmtree(self.folder, ignore_errors=True)
+
+
+def _inputs(count: int, seed: int) -> np.ndarray:
+    return np.random.default_rng(seed).uniform(-0.3, 0.3, size=(STEPS, count))
+
+
+@pytest.mark.parametrize("name", ["Allocator_n3m6", "SupplyVessel", "ScalarObserver"])
+def test_front_and_pythonfmu_alone_agree_bit_for_bit(fmus, tmp_path, name):
+    plain = _without_front(fmus[name], tmp_path)
+    fronted, alone = _Driven(fmus[name], "fronted"), _Driven(plain, "alone")
+    try:
+        assert fronted.reals and fronted.inputs
+        inputs = _inputs(len(fronted.inputs), seed=3)
+        first = fronted.run(inputs, 0.1)
+        assert first == alone.run(inputs, 0.1)
+        assert np.ptp([reals for reals, _ in first], axis=0).any()  # the outputs moved
+        for driven in (fronted, alone):  # a reset builds a new Python slave: a new table
+            driven.fmu.reset()
+            driven.start()
+        again = fronted.run(inputs[:10], 0.1)
+        assert again == first[:10] == alone.run(inputs[:10], 0.1)
+        fixed = next(v for v in fronted.variables if v.variability == "fixed"
+                     and v.type == "Real")
+        # not in the table's settable part: Python refuses it (and the front makes that log
+        # the call's fmi2Error; PythonFMU alone answers fmi2OK, so only the values are compared)
+        before = fronted.fmu.getReal([fixed.valueReference])
+        with pytest.raises(FMICallException):
+            fronted.fmu.setReal([fixed.valueReference], [before[0] + 1.0])
+        alone.fmu.setReal([fixed.valueReference], [before[0] + 1.0])
+        with pytest.raises(FMICallException):  # an unknown reference: fmi2Error, still usable
+            fronted.fmu.getReal([fronted.reals[0], 10_000])
+        for driven in (fronted, alone):
+            assert driven.fmu.getReal([fixed.valueReference]) == before
+            assert driven.fmu.getReal(driven.reals) == first[9][0]
+    finally:
+        fronted.close()
+        alone.close()
+
+
+def test_the_front_claims_the_table_of_the_slave_it_instantiated(fmus, tmp_path):
+    constructed = slave_module._CONSTRUCTED
+    me = threading.get_ident()
+    constructed.pop(me, None)
+    driven = _Driven(_without_front(fmus["ScalarPlant"], tmp_path), "alone")
+    try:
+        assert me in constructed  # PythonFMU alone: nobody asked for the table
+    finally:
+        driven.close()
+    constructed.pop(me, None)
+    driven = _Driven(fmus["ScalarPlant"], "fronted")
+    try:
+        assert me not in constructed  # the front took it right after fmi2Instantiate
+    finally:
+        driven.close()
+
+
+def test_memory_table_addresses_are_the_variables():
+    script = Path(__file__).resolve().parents[1] / "models" / "panfmu_supply_vessel.py"
+    # a module name of its own: PythonFMU imports the slave script by its name
+    spec = importlib.util.spec_from_file_location("memory_table_vessel", script)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    vessel = module.SupplyVessel(instance_name="table", resources=".")
+    table = np.frombuffer(vessel.memory_table(), dtype=MEMORY_ENTRY)
+    assert len(table) == max(vessel.vars) + 1
+    kinds = {vr: int(table["kind"][vr]) for vr in vessel.vars}
+    assert {k & (MEMORY_REAL | MEMORY_INTEGER) for k in kinds.values()} >= {MEMORY_REAL}
+    fixed = [vr for vr, k in kinds.items() if k and not k & MEMORY_SETTABLE]
+    assert fixed and all(vr in vessel._fixed for vr in fixed)
+    for vr, kind in kinds.items():
+        if kind & MEMORY_REAL:
+            cell = ctypes.c_double.from_address(int(table["address"][vr]))
+            cell.value = 0.25 + vr
+            assert vessel.get_real([vr]) == [0.25 + vr]
+        elif kind & MEMORY_INTEGER:
+            cell = ctypes.c_int64.from_address(int(table["address"][vr]))
+            cell.value = 7 + vr
+            assert vessel.get_integer([vr]) == [7 + vr]
