@@ -169,7 +169,7 @@ def test_a_run_that_raises_and_a_worker_that_dies_are_recorded(tmp_path):
     settings = {"distributed.scheduler.allowed-failures": 0,
                 "distributed.scheduler.worker-saturation": 1.0}
     with dask.config.set(settings), LocalCluster(n_workers=2, threads_per_worker=1,
-                                                 dashboard_address=None) as cluster:
+                                                 dashboard_address=":0") as cluster:
         result = run(config, tmp_path, scheduler=cluster.scheduler_address, progress=False,
                      runner=runner)
     rows = {r["run_id"]: r for r in _rows(tmp_path)}

@@ -297,6 +297,24 @@ def test_missing_fmu_of_a_python_system_is_named(fmus, tmp_path):
         simulate(gone)
 
 
+def test_a_folder_of_an_unpacked_fmu_is_used_in_place(fmus, tmp_path):
+    from dataclasses import replace
+
+    from pan_fmu.cosim.archive import extract
+
+    system = loop(fmus)
+    unpacked = replace(system, components=tuple(
+        replace(c, source=extract(c.source, tmp_path / c.name)) for c in system.components))
+    before = {p: p.stat().st_mtime_ns for p in tmp_path.rglob("*")}
+    for _ in range(2):  # and again from the same folders
+        result = simulate(unpacked, algorithm="gauss-seidel")
+        np.testing.assert_array_equal(result, simulate(system, algorithm="gauss-seidel"))
+    assert {p: p.stat().st_mtime_ns for p in tmp_path.rglob("*")} == before  # left as it was
+    (tmp_path / "gain" / "modelDescription.xml").unlink()  # a folder that is no FMU
+    with pytest.raises(ValueError, match=r"component 'gain': the FMU .*gain is missing"):
+        simulate(unpacked)
+
+
 def test_unknown_parameter_is_named(fmus):
     system = loop(fmus)
     bad = System("p", (Component("integ", fmus["Integrator"], {"gain": 1.0}),

@@ -66,10 +66,11 @@ def dask_client(workers: int = 2, scheduler: str | None = None) -> Iterator[Any]
     # one task at a time per worker: a worker that dies takes only its own run with it. Dask's
     # own log lines, errors included, are silenced: the campaign reports the failure of every
     # run itself (its summary row), and a worker busy with a run when the cluster closes after
-    # Ctrl-C would print the traceback of its lost heartbeat
+    # Ctrl-C would print the traceback of its lost heartbeat. The dashboard gets a free port
+    # (":0"): distributed takes None as its default 8787, and warns when another cluster has it
     with (dask.config.set({"distributed.scheduler.worker-saturation": 1.0}),
           LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                       dashboard_address=None, silence_logs=logging.CRITICAL,
+                       dashboard_address=":0", silence_logs=logging.CRITICAL,
                        env=WORKER_ENV) as cluster,
           Client(cluster) as client):
         yield client

@@ -169,7 +169,8 @@ def _scratch() -> str | None:
 
 
 def _unpack(ssp: bytes) -> Any:
-    """The System of the archive ``ssp``, unpacked once per process into its own folder."""
+    """The System of the archive ``ssp``, unpacked once per process into its own folder, its
+    FMUs too (every run and its twin then start from the unpacked folders)."""
     from pan_fmu.cosim import read_ssp
     from pan_fmu.cosim.archive import extract
 
@@ -179,7 +180,10 @@ def _unpack(ssp: bytes) -> Any:
         atexit.register(shutil.rmtree, folder, ignore_errors=True)
         archive = folder / "system.ssp"
         archive.write_bytes(ssp)
-        _SYSTEMS[key] = read_ssp(archive, extract(archive, folder / "system"))
+        system = read_ssp(archive, extract(archive, folder / "system"))
+        _SYSTEMS[key] = dataclasses.replace(system, components=tuple(
+            dataclasses.replace(c, source=extract(c.source, folder / "fmus" / c.name))
+            for c in system.components))
     return _SYSTEMS[key]
 
 

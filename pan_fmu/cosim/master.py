@@ -86,7 +86,9 @@ class _Slave:
         self.name = component.name
         self.messages = _LOGS.setdefault(self.name, deque(maxlen=_LOG_LINES))
         self.messages.clear()
-        if not Path(component.source).is_file():
+        source = Path(component.source)
+        unpacked = source.is_dir()  # the folder of an FMU unpacked by the caller, used as it is
+        if not (source.is_file() or unpacked and (source / "modelDescription.xml").is_file()):
             raise ValueError(f"component {self.name!r}: the FMU {component.source} is missing")
         try:
             description = read_model_description(str(component.source), validate=False)
@@ -101,7 +103,8 @@ class _Slave:
             else frozenset(d.name for d in u.dependencies)
             for u in description.outputs
         }
-        folder = stack.enter_context(archive.unpacked(component.source, f"pan_fmu_{self.name}_"))
+        folder = source if unpacked else stack.enter_context(
+            archive.unpacked(source, f"pan_fmu_{self.name}_"))
         self.fmu = FMU2Slave(guid=description.guid, unzipDirectory=str(folder),
                              modelIdentifier=description.coSimulation.modelIdentifier,
                              instanceName=self.name)

@@ -38,7 +38,9 @@ class Component:
     name : str
         Instance name, unique in the system (``plant``, ``allocator``...).
     source : Path
-        The ``.fmu`` file.
+        The ``.fmu`` file, or the folder of an unpacked FMU (its ``modelDescription.xml`` at the
+        top), which :func:`~pan_fmu.cosim.simulate` uses in place, as FMPy's
+        ``simulate_fmu`` does: a caller that runs one system many times unpacks it once.
     parameters : mapping of str to float, int, bool or str
         Start values given to the FMU before initialisation, by variable name.
     """
