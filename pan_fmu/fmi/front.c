@@ -525,40 +525,25 @@ static int memory_has(const Front* front, const fmi2ValueReference vr[], size_t 
     return 1;
 }
 
-#define ELEMENT(front, vr, type) ((type*)(uintptr_t)(front)->memory[vr].address)
+/* memory_get_real, memory_set_real, memory_get_integer, memory_set_integer: read (write) the
+ * elements in place, as the slave's get_real (set_real, ...) would; 0 if the call must go
+ * through Python. */
+#define MEMORY_ACCESS(name, kind, value_type, element_type, copy)                            \
+    static int name(const Front* f, const fmi2ValueReference vr[], size_t n, value_type v[]) \
+    {                                                                                        \
+        if (!memory_has(f, vr, n, kind)) return 0;                                           \
+        for (size_t i = 0; i < n; ++i) {                                                     \
+            element_type* e = (element_type*)(uintptr_t)f->memory[vr[i]].address;            \
+            copy;                                                                            \
+        }                                                                                    \
+        return 1;                                                                            \
+    }
 
-/* Read (write) the elements in place, as the slave's get_real (set_real) would; 0 if the call
- * must go through Python. */
-static int memory_get_real(const Front* f, const fmi2ValueReference vr[], size_t n, fmi2Real v[])
-{
-    if (!memory_has(f, vr, n, MEMORY_REAL)) return 0;
-    for (size_t i = 0; i < n; ++i) v[i] = *ELEMENT(f, vr[i], double);
-    return 1;
-}
-
-static int memory_set_real(const Front* f, const fmi2ValueReference vr[], size_t n,
-                           const fmi2Real v[])
-{
-    if (!memory_has(f, vr, n, MEMORY_REAL | MEMORY_SETTABLE)) return 0;
-    for (size_t i = 0; i < n; ++i) *ELEMENT(f, vr[i], double) = v[i];
-    return 1;
-}
-
-static int memory_get_integer(const Front* f, const fmi2ValueReference vr[], size_t n,
-                              fmi2Integer v[])
-{
-    if (!memory_has(f, vr, n, MEMORY_INTEGER)) return 0;
-    for (size_t i = 0; i < n; ++i) v[i] = (fmi2Integer)*ELEMENT(f, vr[i], int64_t);
-    return 1;
-}
-
-static int memory_set_integer(const Front* f, const fmi2ValueReference vr[], size_t n,
-                              const fmi2Integer v[])
-{
-    if (!memory_has(f, vr, n, MEMORY_INTEGER | MEMORY_SETTABLE)) return 0;
-    for (size_t i = 0; i < n; ++i) *ELEMENT(f, vr[i], int64_t) = v[i];
-    return 1;
-}
+MEMORY_ACCESS(memory_get_real, MEMORY_REAL, fmi2Real, double, v[i] = *e)
+MEMORY_ACCESS(memory_set_real, MEMORY_REAL | MEMORY_SETTABLE, const fmi2Real, double, *e = v[i])
+MEMORY_ACCESS(memory_get_integer, MEMORY_INTEGER, fmi2Integer, int64_t, v[i] = (fmi2Integer)*e)
+MEMORY_ACCESS(memory_set_integer, MEMORY_INTEGER | MEMORY_SETTABLE, const fmi2Integer, int64_t,
+              *e = v[i])
 
 /* ---------------------------------------------------------------------------------------------
  * 2. statuses
