@@ -44,9 +44,10 @@ import sys, numpy as np
 sys.path.insert(0, sys.argv[1])
 from fmus import time_fmu
 inputs = np.load(sys.argv[3])
-samples = np.array(time_fmu(sys.argv[2], float(sys.argv[4]), inputs)) * 1e6
+phases = []
+samples = np.array(time_fmu(sys.argv[2], float(sys.argv[4]), inputs, phases)) * 1e6
 assert "pan_fmu" not in sys.modules or "resources" in sys.modules["pan_fmu"].__file__
-print(np.median(samples), np.percentile(samples, 99))
+print(*np.median(np.array(phases) * 1e6, axis=0), np.median(samples), np.percentile(samples, 99))
 """
 
 
@@ -55,8 +56,9 @@ def _stats(samples: list[float]) -> tuple[float, float]:
     return float(np.median(values)), float(np.percentile(values, 99))
 
 
-def time_fmu(path, h: float, inputs: np.ndarray) -> list[float]:
-    """Wall time of setReal(inputs) + doStep + getReal(outputs), one sample per step."""
+def time_fmu(path, h: float, inputs: np.ndarray, phases: list | None = None) -> list[float]:
+    """Wall time of setReal(inputs) + doStep + getReal(outputs), one sample per step; with
+    ``phases``, the time of each of the three calls is appended to it, a tuple per step."""
     md = read_model_description(str(path))
     fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)), instanceName="bench",
                     modelIdentifier=md.coSimulation.modelIdentifier)
@@ -71,9 +73,13 @@ def time_fmu(path, h: float, inputs: np.ndarray) -> list[float]:
     for k, row in enumerate(inputs):
         start = time.perf_counter()
         fmu.setReal(ins, list(row[: len(ins)]))
+        set_done = time.perf_counter()
         fmu.doStep(k * h, h)
+        step_done = time.perf_counter()
         fmu.getReal(outs)
         samples.append(time.perf_counter() - start)
+        if phases is not None:
+            phases.append((set_done - start, step_done - set_done, start + samples[-1] - step_done))
     fmu.terminate()
     fmu.freeInstance()
     return samples
@@ -109,16 +115,16 @@ def rows(steps: list[dict], layout: list[tuple[str, int]]) -> np.ndarray:
                      for step in steps])
 
 
-def fresh_host(path, inputs: np.ndarray, h: float) -> tuple[float, float]:
-    """Median and p99 (us) of an FMU's step in a host that has not imported pan_fmu."""
+def fresh_host(path, inputs: np.ndarray, h: float) -> list[float]:
+    """Medians of setReal, doStep and getReal, and median and p99 of the whole step (us), of
+    an FMU in a host that has not imported pan_fmu."""
     with tempfile.TemporaryDirectory() as folder:
         recorded = Path(folder) / "inputs.npy"
         np.save(recorded, inputs)
         proc = subprocess.run([sys.executable, "-c", _FRESH_HOST, str(Path(__file__).parent),
                                str(path), str(recorded), str(h)],
                               capture_output=True, text=True, check=True)
-    median, p99 = proc.stdout.split()[-2:]
-    return float(median), float(p99)
+    return [float(word) for word in proc.stdout.split()[-5:]]
 
 
 def main() -> None:
@@ -148,10 +154,11 @@ def main() -> None:
     steps = recorded["vessel"]["allocator"][: args.steps]
     pan = _stats(pan_fixed_w(vessel, [step["v"] for step in steps]))[0]
     allocator = fmus["Allocator_n3m6"]
-    fresh_med, fresh_p99 = fresh_host(allocator, rows(steps, input_layout(allocator)),
-                                      vessel.step)
+    set_med, step_med, get_med, fresh_med, fresh_p99 = fresh_host(
+        allocator, rows(steps, input_layout(allocator)), vessel.step)
     print(f"\nAllocator_n3m6 in a fresh host (FMPy, no pan_fmu imported): median {fresh_med:.1f} "
-          f"us, p99 {fresh_p99:.1f} us; PAN allocate with a fixed w here: {pan:.1f} us; "
+          f"us (setReal {set_med:.1f}, doStep {step_med:.1f}, getReal {get_med:.1f}), p99 "
+          f"{fresh_p99:.1f} us; PAN allocate with a fixed w here: {pan:.1f} us; "
           f"ratio {fresh_med / pan:.1f} (goal <= 8)")
 
 
