@@ -187,43 +187,47 @@ class _Slave:
         booleans = [n for n in discretes if self.variables[n].type == "Boolean"]
         self.int_vr, self.int_buf, self.int_values = _buffers(self, integers, ctypes.c_int)
         self.bool_vr, self.bool_buf, self.bool_values = _buffers(self, booleans, ctypes.c_int)
-        self.discrete_slots = discrete_slots
-        self.native = {name: getattr(self.fmu.dll, name) for name in (
-            "fmi2SetReal", "fmi2DoStep", "fmi2GetReal", "fmi2GetInteger", "fmi2GetBoolean")}
+        split = discrete_slots.start + len(integers)
+        self.int_slots = slice(discrete_slots.start, split)
+        self.bool_slots = slice(split, discrete_slots.stop)
+        dll, component = self.fmu.dll, self.fmu.component
+        self.in_calls = _calls(dll, component, ("fmi2SetReal", self.in_vr, self.in_buf))
+        self.step_call = dll.fmi2DoStep
+        self.out_calls = _calls(dll, component, ("fmi2GetReal", self.out_vr, self.out_buf),
+                                ("fmi2GetInteger", self.int_vr, self.int_buf),
+                                ("fmi2GetBoolean", self.bool_vr, self.bool_buf))
 
-    def _checked(self, status: int) -> None:
-        """Raise FMPy's FMICallException for a status worse than fmi2Warning (FMPy's check)."""
+    def _check(self, status: int) -> None:
+        """A status worse than fmi2Warning raises FMPy's FMICallException, as FMPy's own
+        wrapper would."""
         if status > _WARNING:
             raise FMICallException(function=self.call, status=status)
 
+    def _run(self, calls: list[tuple]) -> None:
+        """Make the prepared FMI calls, each checked."""
+        for self.call, function, args in calls:
+            self._check(function(*args))
+
     def set_inputs(self, bus: np.ndarray) -> None:
-        if len(self.in_sources):
+        if self.in_calls:
             np.take(bus, self.in_sources, out=self.in_values)
-            self.call = "fmi2SetReal"
-            self._checked(self.native["fmi2SetReal"](self.fmu.component, self.in_vr,
-                                                     len(self.in_sources), self.in_buf))
+            self._run(self.in_calls)
 
     def step(self, time: float, step_size: float) -> None:
         self.call = "fmi2DoStep"
-        self._checked(self.native["fmi2DoStep"](self.fmu.component, time, step_size, fmi2True))
+        self._check(self.step_call(self.fmu.component, time, step_size, fmi2True))
 
     def get_outputs(self, bus: np.ndarray, discrete_bus: np.ndarray) -> None:
-        if len(self.out_values):
-            self.call = "fmi2GetReal"
-            self._checked(self.native["fmi2GetReal"](self.fmu.component, self.out_vr,
-                                                     len(self.out_values), self.out_buf))
-            bus[self.real_slots] = self.out_values
-        if len(self.int_values):
-            self.call = "fmi2GetInteger"
-            self._checked(self.native["fmi2GetInteger"](self.fmu.component, self.int_vr,
-                                                        len(self.int_values), self.int_buf))
-        if len(self.bool_values):
-            self.call = "fmi2GetBoolean"
-            self._checked(self.native["fmi2GetBoolean"](self.fmu.component, self.bool_vr,
-                                                        len(self.bool_values), self.bool_buf))
-        if len(self.int_values) or len(self.bool_values):
-            discrete_bus[self.discrete_slots] = np.concatenate(
-                (self.int_values, self.bool_values))
+        self._run(self.out_calls)
+        bus[self.real_slots] = self.out_values
+        discrete_bus[self.int_slots] = self.int_values
+        discrete_bus[self.bool_slots] = self.bool_values
+
+
+def _calls(dll, component, *calls: tuple[str, ctypes.Array, ctypes.Array]) -> list[tuple]:
+    """``(name, function, arguments)`` of each vectorised getter or setter call with values."""
+    return [(name, getattr(dll, name), (component, refs, len(refs), buffer))
+            for name, refs, buffer in calls if len(refs)]
 
 
 def _parameter_value(name: str, kind: str, value: object) -> object:
