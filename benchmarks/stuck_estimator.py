@@ -11,13 +11,16 @@ with losses only, and the final position error of each stuck actuator.
 
 With ``--bias-drift`` the RLS's ``bias_drift`` replaces the scenario's: how fast the bias
 estimate follows the current decides how far the healthy estimates sit below 1 (the table of
-the loss-only runs).
+the loss-only runs). With ``--bias-frame earth`` the RLS models the bias in the earth frame
+(``RLSSettings.bias_frame``: the current fixed in the earth frame, turned into the body frame
+by the measured heading).
 
 Usage::
 
     python benchmarks/stuck_estimator.py                          # the vessel campaign, ~8 min
     python benchmarks/stuck_estimator.py --runs 10 --workers 2    # its first 10 cases
     python benchmarks/stuck_estimator.py --bias-drift 2 --estimators paper --workers 2
+    python benchmarks/stuck_estimator.py --bias-frame earth --workers 2
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from pan_fmu.adaptation.estimation import ESTIMATORS
+from pan_fmu.adaptation.estimation import BIAS_FRAMES, ESTIMATORS
 from pan_fmu.campaign.config import load_config
 from pan_fmu.campaign.runners import scenario_of
 from pan_fmu.campaign.sampling import RunSpec, draw_runs
@@ -37,14 +40,14 @@ from pan_fmu.loop import simulate_loop
 from pan_fmu.metrics import columns, fault_truth, summarize
 
 
-def measure(job: tuple[RunSpec, str, float | None]) -> dict:
-    """One run under one estimator (and bias drift, None: the scenario's): per fault its kind,
-    identification time and position error; the final errors of the healthy and of the faulty
-    actuators' w_hat (0 the target of a stuck one)."""
-    spec, estimator, bias_drift = job
+def measure(job: tuple[RunSpec, str, dict]) -> dict:
+    """One run under one estimator (and the changes of its RLS settings, ``bias_drift`` or
+    ``bias_frame``): per fault its kind, identification time and position error; the final
+    errors of the healthy and of the faulty actuators' w_hat (0 the target of a stuck one)."""
+    spec, estimator, changes = job
     scenario = scenario_of(dataclasses.replace(spec, estimator=estimator))
-    if bias_drift is not None:
-        scenario = scenario.replace(rls=dataclasses.replace(scenario.rls, bias_drift=bias_drift))
+    if changes:
+        scenario = scenario.replace(rls=dataclasses.replace(scenario.rls, **changes))
     result = simulate_loop(scenario, spec.allocator)
     summary = summarize(result, scenario)
     s_hat = columns(result, "allocator.s_hat")[-1]
@@ -128,6 +131,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="the identification time that counts (s), default 100")
     parser.add_argument("--bias-drift", type=float, default=None,
                         help="the RLS's bias_drift instead of the scenario's")
+    parser.add_argument("--bias-frame", choices=BIAS_FRAMES, default=None,
+                        help="the RLS's bias_frame instead of the scenario's (body)")
     parser.add_argument("--workers", type=int, default=1, help="processes (default 1)")
     args = parser.parse_args(argv)
     estimators = args.estimators.split(",")
@@ -137,14 +142,17 @@ def main(argv: list[str] | None = None) -> int:
                      f"must be >= 1 (got {args.estimators!r}, {args.workers}, {args.runs})")
     config = load_config(args.config, runs=args.runs)
     specs = [s for s in draw_runs(config) if s.faults]
+    changes = {name: value for name, value in (("bias_drift", args.bias_drift),
+                                                ("bias_frame", args.bias_frame))
+               if value is not None}
     results = {}
     with ProcessPoolExecutor(args.workers) as pool:
         for estimator in estimators:
-            jobs = [(s, estimator, args.bias_drift) for s in specs]
+            jobs = [(s, estimator, changes) for s in specs]
             results[estimator] = list(pool.map(measure, jobs))
-    drift = "" if args.bias_drift is None else f", RLS bias_drift {args.bias_drift:g}"
+    tuning = "".join(f", RLS {name} {value}" for name, value in changes.items())
     print(f"{args.config}: {len(specs)} runs with faults ({config.runs} cases x "
-          f"{', '.join(config.allocators)}), in-process loop{drift}\n")
+          f"{', '.join(config.allocators)}), in-process loop{tuning}\n")
     print(tables(results, args.within))
     return 0
 

@@ -28,17 +28,23 @@ ALGORITHMS = ("gauss-seidel", "jacobi")
 _INTEGERS = {"allocator.status", "allocator.iterations"}
 
 
-def _wiring(connections) -> dict[str, list[tuple[str, str, str]]]:
-    """Component -> its ``(input, source, output)`` links, in the order of ``connections``."""
-    wiring: dict[str, list[tuple[str, str, str]]] = {name: [] for name in ORDER}
+def _wiring(connections) -> dict[str, list[tuple[str, str, str, int | None]]]:
+    """Component -> its ``(input, source, output, element)`` links, in the order of
+    ``connections``; ``element`` is the 0-based index of an output named by one of its
+    elements (``eta[3]``: ``eta``, 2), None for a whole output."""
+    wiring: dict[str, list[tuple[str, str, str, int | None]]] = {name: [] for name in ORDER}
     for (target, name), (source, variable) in connections.items():
-        wiring.setdefault(target, []).append((name, source, variable))
+        base, _, index = variable.partition("[")
+        element = int(index.rstrip("]")) - 1 if index else None
+        wiring.setdefault(target, []).append((name, source, base, element))
     return wiring
 
 
 def _inputs(links, outputs: dict) -> dict:
     """Keyword inputs of a component (its ``links``) from the current outputs of its sources."""
-    return {name: getattr(outputs[source], variable) for name, source, variable in links}
+    return {name: getattr(outputs[source], variable) if element is None
+            else getattr(outputs[source], variable)[element]
+            for name, source, variable, element in links}
 
 
 def _columns(outputs: dict) -> list[tuple[str, int, int, int, bool]]:

@@ -251,6 +251,7 @@ class VesselScenario(_Scenario):
             ("controller", "nu"): ("plant", "nu"),
             ("allocator", "v"): ("controller", "v"),
             ("allocator", "y"): ("observer", "y"),
+            ("allocator", "psi"): ("plant", "eta[3]"),
         }
 
     def make_plant(self) -> SupplyVessel:

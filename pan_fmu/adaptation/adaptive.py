@@ -129,11 +129,17 @@ class AdaptiveAllocator:
         """The current effectiveness estimate (a copy)."""
         return self.estimator.w
 
-    def step(self, t: float, h: float, v, y) -> AllocatorOutputs:
-        """Read v and y at t; return the command for t + h."""
+    def step(self, t: float, h: float, v, y, psi: float | None = None) -> AllocatorOutputs:
+        """Read v, y and the heading psi at t; return the command for t + h.
+
+        ``psi`` (rad) is used only by an estimator with ``bias_frame = "earth"``: the measured
+        heading the vessel's y was recovered at (the plant's eta[3], which the observer and
+        the controller read too; under Gauss-Seidel that of the end of y's interval, under
+        Jacobi one step later, a yaw of at most r h off).
+        """
         t, h = as_step(t, h)
         if self.adaptive:
-            self.estimator.update(self.history[0], y)
+            self.estimator.update(self.history[0], y, psi)
         w_hat = self.estimator.w  # a copy of the estimate
         s_hat = self.estimator.positions
         if s_hat.any():  # the stuck actuators' force is given: allocate the rest

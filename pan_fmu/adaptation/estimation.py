@@ -30,13 +30,17 @@ import numpy as np
 from pan_fmu.blocks import all_finite, as_positive, as_scalar, as_vector
 from pan_fmu.compiled import eigh, jit, matmul, matvec, solve
 from pan_fmu.plants.faults import check_effectiveness
+from pan_fmu.plants.vessel import rotation
 
-__all__ = ["ESTIMATORS", "RLSSettings", "EffectivenessRLS", "NullSpaceExcitation",
-           "max_step_in_box"]
+__all__ = ["ESTIMATORS", "BIAS_FRAMES", "RLSSettings", "EffectivenessRLS",
+           "NullSpaceExcitation", "max_step_in_box"]
 
 #: the estimators :class:`RLSSettings` can select: the paper's RLS of w (and d), and the same
 #: RLS that also identifies stuck actuators (:class:`pan_fmu.adaptation.stuck.StuckActuatorRLS`)
 ESTIMATORS = ("paper", "stuck")
+#: the frames :class:`RLSSettings` can model the bias d in: the paper's, d a force in the frame
+#: of y (body-fixed on the vessel); or d = R(psi)^T d_e, d_e fixed in the earth frame
+BIAS_FRAMES = ("body", "earth")
 
 
 @dataclass(frozen=True)
@@ -69,6 +73,13 @@ class RLSSettings:
         Which estimator the adaptive allocator runs, one of :data:`ESTIMATORS`: ``"paper"``
         (this class, the paper's model) or ``"stuck"`` (it also identifies an actuator stuck
         at an unknown position, :class:`pan_fmu.adaptation.stuck.StuckActuatorRLS`).
+    bias_frame : str
+        Where the bias d is a random walk, one of :data:`BIAS_FRAMES`: ``"body"`` (the paper's
+        model: d is a force in the frame of y, the regressor's bias block is I) or ``"earth"``
+        (d = R(psi)^T d_e with d_e, the earth-fixed current of (48), the random walk; the
+        regressor's bias block is R(psi)^T of (54), and every update needs the heading psi).
+        ``"earth"`` needs a planar vehicle, y = (surge, sway, yaw), and a bias
+        (``estimate_bias``, or the ``"stuck"`` estimator, which always has one).
     """
 
     forgetting: float = 0.98
@@ -82,6 +93,7 @@ class RLSSettings:
     estimate_bias: bool = False
     bias_drift: float = 0.0
     estimator: str = "paper"
+    bias_frame: str = "body"
 
     def __post_init__(self):
         if not 0.0 < self.forgetting <= 1.0:
@@ -105,6 +117,9 @@ class RLSSettings:
         if self.estimator not in ESTIMATORS:
             raise ValueError(f"estimator must be one of {', '.join(ESTIMATORS)}, got "
                              f"{self.estimator!r}")
+        if self.bias_frame not in BIAS_FRAMES:
+            raise ValueError(f"bias_frame must be one of {', '.join(BIAS_FRAMES)}, got "
+                             f"{self.bias_frame!r}")
 
 
 class EffectivenessRLS:
@@ -114,6 +129,10 @@ class EffectivenessRLS:
     (n,) that the observer cannot separate from B W u, y = B diag(u) w + d: on the vessel that
     is the current k_b J^T b of (48), as large as the thrust. The regressor is then
     [B diag(u), I]; the null-space excitation, fast and zero-mean, tells w from the slow d.
+    With ``settings.bias_frame = "earth"`` the random walk is the earth-fixed d_e of
+    d = J(psi)^T d_e (the current of (48) is fixed in the earth frame, its force on the hull
+    turns with the heading): the regressor is [B diag(u), J(psi)^T], psi the heading that
+    :meth:`update` is given with y, so a turn is explained by the model and not learnt again.
     Internally y and B are divided by max|B|, so the covariance is in units of w whatever the
     force units.
 
@@ -145,6 +164,12 @@ class EffectivenessRLS:
         self.settings = RLSSettings() if settings is None else settings
         w = np.ones(self.m) if w0 is None else check_effectiveness("w0", w0, self.m)
         self.size = self.m + (self.n if self.settings.estimate_bias else 0)
+        self.earth = self.settings.bias_frame == "earth"
+        if self.earth and (self.n != 3 or self.size == self.m):
+            raise ValueError(f"bias_frame 'earth' needs y = (surge, sway, yaw), n = 3, and a bias "
+                             f"(estimate_bias); got n = {self.n}, estimate_bias "
+                             f"{self.settings.estimate_bias}")
+        self._turn = np.eye(self.n)  # J(psi)^T at the last heading: body from the bias frame
         self.theta = np.concatenate([w, np.zeros(self.size - self.m)])
         self.P = self.settings.p0 * np.eye(self.size)
         self.jump_count = 0
@@ -172,11 +197,29 @@ class EffectivenessRLS:
         return self._no_positions
 
     @property
-    def bias(self) -> np.ndarray:
-        """The estimate of d (n,), units of y (zero without ``estimate_bias``)."""
+    def bias_state(self) -> np.ndarray:
+        """The estimated random walk (n,), units of y: d, or d_e in the earth frame (zero
+        without ``estimate_bias``)."""
         d = np.zeros(self.n)
         d[: self.size - self.m] = self.theta[self.m :] * self.scale
         return d
+
+    @property
+    def to_body(self) -> np.ndarray:
+        """The rotation (n, n) from the bias frame into that of y at the last heading:
+        J(psi)^T in the earth frame, I in the body frame."""
+        return self._turn.copy()
+
+    @property
+    def bias(self) -> np.ndarray:
+        """The estimate of d (n,), the force in y at the last heading, units of y (zero without
+        ``estimate_bias``)."""
+        return self._turn @ self.bias_state if self.earth else self.bias_state
+
+    def absorb(self, force) -> None:
+        """Add a force (n,) of the frame of y, at the last heading, to the estimate of d."""
+        self.theta[self.m :] += (self._turn.T @ np.asarray(force, dtype=float))[
+            : self.size - self.m] / self.scale
 
     def reset_covariance(self) -> None:
         """Reset P to p0 I (the estimate is kept)."""
@@ -184,16 +227,25 @@ class EffectivenessRLS:
         self.jump_count = 0
         self.resets += 1
 
-    def update(self, u, y) -> np.ndarray:
+    def update(self, u, y, psi: float | None = None) -> np.ndarray:
         """Take one measurement y of the force produced by u; return the new estimate of w.
 
-        A non-finite ``u`` or ``y``, or a u with ||B diag(u)|| <= ``min_regressor``, is skipped
-        (the estimate is kept). The arithmetic is :func:`rls_step`.
+        ``psi`` is the heading (rad) y was measured at, needed in the earth frame and ignored
+        in the body frame. A non-finite ``u``, ``y`` or ``psi``, or a u with
+        ||B diag(u)|| <= ``min_regressor``, is skipped (the estimate is kept). The arithmetic
+        is :func:`rls_step`.
         """
         u = np.ascontiguousarray(u, dtype=float).reshape(self.m)
         y = np.ascontiguousarray(y, dtype=float).reshape(self.n)
         if not (all_finite(u) and all_finite(y)):
             return self.w
+        if self.earth:
+            if psi is None:
+                raise ValueError("psi: the heading is needed with bias_frame 'earth'")
+            if not np.isfinite(psi):
+                return self.w
+            self._turn = rotation(float(psi)).T
+            self._phi[:, self.m :] = self._turn
         self.theta, self.P, self.jump_count, reset = rls_step(
             self.theta, self.P, self._phi, self._Bs, u, y, *self._tuning, self.jump_count)
         self.resets += reset

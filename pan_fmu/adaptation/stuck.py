@@ -178,24 +178,33 @@ class StuckActuatorRLS:
         """Covariance resets of the RLS so far."""
         return self.rls.resets
 
-    def update(self, u, y) -> np.ndarray:
+    def update(self, u, y, psi: float | None = None) -> np.ndarray:
         """Take one measurement y of the force produced by u; return the new estimate of w.
 
         Both RLS updates are the paper's (:meth:`EffectivenessRLS.update
-        <pan_fmu.adaptation.estimation.EffectivenessRLS.update>`); then each actuator's state
-        (responding, neither, stuck) and position follow from w_hat, the fast estimate and
-        d_hat (module doc). A non-finite ``u`` or ``y`` is skipped, as the RLS skips it.
+        <pan_fmu.adaptation.estimation.EffectivenessRLS.update>`), of y - B s_hat (the stuck
+        actuators' force is given); then each actuator's state (responding, neither, stuck)
+        and position follow from w_hat, the fast estimate and d_hat (module doc). ``psi`` is
+        the heading, for ``bias_frame = "earth"``. A non-finite ``u``, ``y`` or ``psi`` is
+        skipped, as the RLS skips it.
         """
-        w = self.rls.update(u, y)
-        fast = self.fast.update(u, y)
+        given = self.B @ self._positions
+        own = np.asarray(y, dtype=float).reshape(self.n) - given
+        w = self.rls.update(u, own, psi)
+        fast = self.fast.update(u, own, psi)
         u = np.asarray(u, dtype=float).reshape(self.m)
-        if not (np.isfinite(u).all() and np.isfinite(np.asarray(y, dtype=float)).all()):
+        if not (np.isfinite(u).all() and np.isfinite(own).all()
+                and (not self.rls.earth or np.isfinite(psi))):
             return w
-        force = self.rls.bias
+        turn = self.rls.to_body
+        # the unexplained force, in the bias frame: d_hat and the stuck actuators' force
+        force = self.rls.bias_state + turn.T @ given
         responding = w >= self.w_high
         self._reference[responding] = self._history[0]
         self._history.append(force)
         released = self.stuck & responding
+        if released.any():  # their force is the bias's again
+            self._give_back(self.B[:, released] @ self._positions[released])
         self.stuck[released], self._positions[released] = False, 0.0
         self._sum[responding], self._count[responding] = 0.0, 0.0
         self._falling[responding] = 0.0
@@ -203,7 +212,10 @@ class StuckActuatorRLS:
         self._falling[falling] += 1.0
         measure = falling & (self._count < MEASURE_STEPS)
         if measure.any():
-            step = np.einsum("ji,ji->j", self._project[measure], force - self._reference[measure])
+            change = force - self._reference[measure]
+            if self.rls.earth:  # the step of d_e, into the frame of y at this heading
+                change = change @ turn.T
+            step = np.einsum("ji,ji->j", self._project[measure], change)
             self._sum[measure] += step + w[measure] * u[measure]
             self._count[measure] += 1.0
         self._quiet = np.where(fast <= self.w_low, self._quiet + 1.0, 0.0)
@@ -215,7 +227,14 @@ class StuckActuatorRLS:
             position = np.where(fresh, self._sum[found] / np.maximum(self._count[found], 1.0), 0.0)
             self._positions[found] = np.clip(position, self.lower[found], self.upper[found])
             self.stuck[found] = True
+            self._give_back(-self.B[:, found] @ self._positions[found])
         return w
+
+    def _give_back(self, force: np.ndarray) -> None:
+        """Add a force of the frame of y to both RLS's bias estimates (a stuck actuator's force
+        leaves d_hat when its position is taken as given, and returns when it responds)."""
+        self.rls.absorb(force)
+        self.fast.absorb(force)
 
 
 def make_estimator(B, settings: RLSSettings | None = None, w0=None, bounds=None):
