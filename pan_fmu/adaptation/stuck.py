@@ -26,20 +26,26 @@ the two parts are not identifiable alike:
   things make s identifiable here. First, the offset is attributed only to actuators that do
   not respond (found as above): s_j is then one number along the column B_j. Second, a
   stick is a step while the current drifts slowly: the step of the unexplained force
-  D = d_hat, from before the stick to when actuator j is found not responding, is
-  B_j (s_j - w_hat_j u_j) plus the drift of the current over that interval, so
+  D = d_hat + B s_hat (the stuck actuators' force already found is taken out of d_hat and
+  given to the RLS, y - B s_hat), from before the stick to when actuator j is found not
+  responding, is B_j (s_j - w_hat_j u_j) plus the drift of the current over that interval, so
 
       s_hat_j = B_j^T (D - D_ref,j) / ||B_j||^2 + w_hat_j u_j,
 
   D_ref,j being the value of D ``lookback`` updates before the last update at which j was still
-  responding (w_hat_j >= ``w_high``): the stick happened after it, and the lookback keeps the
-  part of the step that D had already absorbed while w_hat_j fell to ``w_high`` out of D_ref,j.
+  seen responding by both RLS (w_hat_j and w_fast_j >= ``w_high``): the stick happened after
+  it, and the lookback keeps the part of the step that D had already absorbed while w_hat_j
+  fell to ``w_high`` out of D_ref,j. The fast RLS matters when w_hat_j stays high for a while
+  after the stick, as for a thruster stuck while saturated, which the excitation cannot move.
   The relation holds whatever w_hat_j has reached, so s_hat_j is the mean of its values over
   the updates from w_hat_j <= ``w_measure`` on, and it is frozen when j is found stuck (the
   later drift of the current is the current's, not the actuator's). Its error is the drift of
   the current over the interval: small while the vessel holds its heading, large when it turns
-  meanwhile (the current is fixed in the earth frame, d in the body frame turns with the
-  heading); docs/stuck-actuators.md measures it. Two stuck actuators with equal columns and
+  meanwhile if d is modelled in the body frame (the current is fixed in the earth frame, its
+  force on the hull turns with the heading). With ``bias_frame = "earth"`` D is kept in the
+  earth frame, D = d_e + J(psi) B s_hat, and the step is turned into the body frame at the
+  heading of the measurement, J(psi)^T (D - D_ref,j): a turn is then no step.
+  docs/stuck-actuators.md measures both. Two stuck actuators with equal columns and
   the same onset are one offset along that column and cannot be told apart; stuck at
   different times, each step is its own.
 
@@ -165,7 +171,8 @@ class StuckActuatorRLS:
 
     @property
     def bias(self) -> np.ndarray:
-        """The estimate of d (n,): the slow force, stuck actuators' offsets included."""
+        """The estimate of d (n,) at the last heading: the slow force, without the force
+        B s_hat of the actuators found stuck (given to the RLS)."""
         return self.rls.bias
 
     @property
@@ -200,7 +207,7 @@ class StuckActuatorRLS:
         # the unexplained force, in the bias frame: d_hat and the stuck actuators' force
         force = self.rls.bias_state + turn.T @ given
         responding = w >= self.w_high
-        self._reference[responding] = self._history[0]
+        self._reference[responding & (fast >= self.w_high)] = self._history[0]
         self._history.append(force)
         released = self.stuck & responding
         if released.any():  # their force is the bias's again
