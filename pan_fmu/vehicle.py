@@ -320,8 +320,10 @@ def _parse(data: dict[str, Any]) -> Vehicle:
     )
     try:
         vehicle.make_allocator()
-    except ValueError as exc:  # what only the allocator checks: w0 in [0, 1], B not all zero
-        key = "allocator.w0" if str(exc).startswith("w0") else "B"
+    except ValueError as exc:  # what only the allocator checks: w0 in [0, 1], B not all zero,
+        # an earth-frame bias only for n = 3
+        keys = {"w0": "allocator.w0", "bias_frame": "rls.bias_frame"}
+        key = next((k for start, k in keys.items() if str(exc).startswith(start)), "B")
         raise VehicleError(f"{key}: {exc}") from None
     return vehicle
 

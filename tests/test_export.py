@@ -68,7 +68,7 @@ def test_exported_fmu_matches_the_library_step_for_step(export, case):
     md = read_model_description(str(path))
     kinds = {v.name: v.causality for v in md.modelVariables}
     n, m = vehicle.n, vehicle.m
-    assert [k for k in kinds if kinds[k] == "input"] == names("v", n) + names("y", n)
+    assert [k for k in kinds if kinds[k] == "input"] == names("v", n) + names("y", n) + ["psi"]
     assert [k for k in kinds if kinds[k] == "output"] == (
         names("u", m) + names("w_hat", m) + ["status", "iterations"] + names("s_hat", m))
     assert set(names("B", n, m) + names("umin", m) + names("w0", m)

@@ -88,7 +88,7 @@ class GuardedAllocator(AdaptiveAllocator):
         self.rejecting: str | None = None
         self.notices: list[tuple[float, str]] = []
 
-    def step(self, t: float, h: float, v, y):
+    def step(self, t: float, h: float, v, y, psi: float | None = None):
         """As :meth:`AdaptiveAllocator.step`; a y the gate rejects counts as no measurement."""
         if self.adaptive:
             verdict = self.gate.verdict(self.history[0], y)
@@ -99,4 +99,4 @@ class GuardedAllocator(AdaptiveAllocator):
                 self.rejecting = verdict
             if verdict is not None:
                 y = np.full(self.n, np.nan)
-        return super().step(t, h, v, y)
+        return super().step(t, h, v, y, psi)

@@ -17,6 +17,7 @@ The schema (every key but ``campaign.scenario`` is optional)::
     algorithm  = "gauss-seidel"             # master algorithm: "jacobi" | "gauss-seidel"
     adaptive   = true                       # RLS estimation of the effectiveness on/off
     estimator  = "paper"                    # "paper": RLS of w; "stuck": also stuck positions
+    bias_frame = "body"                     # the estimator's bias: "body" | "earth" (vessel)
     excitation = 0.02                       # null-space excitation amplitude; default: scenario's
     runner     = "cosim"                    # "cosim": FMUs under our master; "loop": in-process
 
@@ -49,7 +50,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from pan_fmu.adaptation.estimation import ESTIMATORS
+from pan_fmu.adaptation.estimation import BIAS_FRAMES, ESTIMATORS
 from pan_fmu.blocks import whole_steps
 from pan_fmu.fmi.integer import INT_MAX
 from pan_fmu.scenarios import SCENARIOS as SCENARIO_MODELS
@@ -127,6 +128,7 @@ class CampaignConfig:
     current_seeds: Range
     reference: dict[str, Range] = field(default_factory=dict)
     estimator: str = "paper"
+    bias_frame: str = "body"
 
     @property
     def n_actuators(self) -> int:
@@ -170,6 +172,14 @@ def _choice(key: str, value: Any, allowed: tuple[str, ...]) -> str:
     if value not in allowed:
         raise _fail(key, f"{value!r} is not one of {', '.join(allowed)}")
     return value
+
+
+def _bias_frame(value: Any, scenario: str) -> str:
+    frame = _choice("campaign.bias_frame", value, BIAS_FRAMES)
+    if frame == "earth" and scenario != "vessel":
+        raise _fail("campaign.bias_frame", f"'earth' needs a heading: the vessel only, not "
+                                           f"{scenario!r}")
+    return frame
 
 
 def _positive_int(key: str, value: Any) -> int:
@@ -269,7 +279,7 @@ def parse_config(data: dict[str, Any]) -> CampaignConfig:
     _unknown_keys("", data, {"campaign", "faults", "current", "reference"})
     camp = _table(data, "campaign")
     known = {"scenario", "runs", "seed", "allocators", "stop_time", "timeout", "algorithm",
-             "adaptive", "estimator", "excitation", "runner"}
+             "adaptive", "estimator", "bias_frame", "excitation", "runner"}
     _unknown_keys("campaign", camp, known)
     if "scenario" not in camp:
         raise _fail("campaign.scenario", "missing (scalar or vessel)")
@@ -306,6 +316,7 @@ def parse_config(data: dict[str, Any]) -> CampaignConfig:
                           ALGORITHMS),
         adaptive=adaptive,
         estimator=_choice("campaign.estimator", camp.get("estimator", "paper"), ESTIMATORS),
+        bias_frame=_bias_frame(camp.get("bias_frame", "body"), scenario),
         excitation=None if excitation is None else float(excitation),
         runner=_choice("campaign.runner", camp.get("runner", "cosim"), RUNNERS),
         faults=_parse_faults(_table(data, "faults"), m, stop_time),
@@ -354,8 +365,8 @@ def default_config(scenario: str, runs: int, **campaign: Any) -> CampaignConfig:
         Number of fault cases.
     **campaign
         Further ``[campaign]`` keys (seed, stop_time, allocators, timeout, algorithm, adaptive,
-        estimator, excitation, runner); None values are ignored. The fault window scales with
-        the stop time.
+        estimator, bias_frame, excitation, runner); None values are ignored. The fault window
+        scales with the stop time.
 
     Returns
     -------

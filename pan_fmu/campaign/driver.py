@@ -87,7 +87,7 @@ def run(config: CampaignConfig, out: str | Path, workers: int = 2, scheduler: st
     rows = [r for r in store.rows() if r["run_id"] in {s.run_id for s in specs}]
     rerun = {"stop_time": config.stop_time, "algorithm": config.algorithm,
              "adaptive": config.adaptive, "excitation": config.excitation,
-             "estimator": config.estimator}
+             "estimator": config.estimator, "bias_frame": config.bias_frame}
     title = f"Fault campaign: {config.scenario}, {config.runs} cases x {len(config.allocators)} " \
             f"allocators (seed {config.seed}, runner {config.runner})"
     report = write_report(rows, runner.headlines, out, title, rerun)

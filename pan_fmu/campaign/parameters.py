@@ -6,8 +6,8 @@ The FMUs of ``models/`` take the fault schedule of the plant as a fixed-size tab
 ``ref_time[k]``, ``ref_eta[k,i]``, the scalar reference as ``ref_amplitude`` and ``ref_period``,
 the current's seed as the plant's ``seed``, and the allocation method, the estimator switches and
 the pairing of y with u that the master's algorithm implies as the allocator's ``method``,
-``adaptive``, ``rls_estimator``, ``excitation`` and ``measurement_delay``. Rows of a table
-beyond its count keep the archive's values: the FMU ignores them.
+``adaptive``, ``rls_estimator``, ``rls_bias_frame``, ``excitation`` and ``measurement_delay``.
+Rows of a table beyond its count keep the archive's values: the FMU ignores them.
 """
 
 from __future__ import annotations
@@ -77,6 +77,7 @@ def run_parameters(scenario: Any, allocator: str, algorithm: str) -> ParameterVa
         "plant": fault_table(scenario.faults),
         "allocator": {"method": allocator, "adaptive": bool(scenario.adaptive),
                       "rls_estimator": scenario.rls.estimator,
+                      "rls_bias_frame": scenario.rls.bias_frame,
                       "excitation": float(scenario.excitation),
                       "measurement_delay": MEASUREMENT_DELAY[algorithm]},
     }

@@ -110,7 +110,8 @@ def paired_table(rows: Sequence[dict[str, str]], headlines: Sequence[Headline]) 
 
 
 def reproduce_command(row: dict[str, str], stop_time: float, algorithm: str, adaptive: bool,
-                      excitation: float | None, estimator: str = "paper") -> str:
+                      excitation: float | None, estimator: str = "paper",
+                      bias_frame: str = "body") -> str:
     """The ``pan-fmu run`` command line that repeats one run of the campaign.
 
     Examples
@@ -127,6 +128,8 @@ def reproduce_command(row: dict[str, str], stop_time: float, algorithm: str, ada
         args.append("--no-adapt")
     if estimator != "paper":
         args += ["--estimator", estimator]
+    if bias_frame != "body":
+        args += ["--bias-frame", bias_frame]
     if excitation is not None:
         args += ["--excitation", f"{excitation:g}"]
     tokens = row["faults"].split()
@@ -196,9 +199,8 @@ def write_report(rows: Sequence[dict[str, str]], headlines: Sequence[Headline], 
     title : str
         First line of the report.
     rerun : dict
-        ``stop_time``, ``algorithm``, ``adaptive``, ``excitation``, ``estimator`` of the
-        campaign, for the
-        reproducing command lines.
+        ``stop_time``, ``algorithm``, ``adaptive``, ``excitation``, ``estimator``, ``bias_frame``
+        of the campaign, for the reproducing command lines.
 
     Returns
     -------

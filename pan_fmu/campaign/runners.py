@@ -81,12 +81,29 @@ def reference_changes(scenario: str, reference: Sequence[tuple[str, float]]) -> 
     return {"reference": Reference(paper.times, [[0.0, 0.0, 0.0], [x, 0.0, 0.0], [x, y, psi]])}
 
 
+def estimator_changes(base: Any, estimator: str, bias_frame: str) -> dict[str, Any]:
+    """The scenario's ``rls`` with this estimator and bias frame, if either differs from the
+    scenario's (an empty dict otherwise: the scenario's own settings object is kept).
+
+    Examples
+    --------
+    >>> from pan_fmu.scenarios import VesselScenario
+    >>> estimator_changes(VesselScenario(), "paper", "body")
+    {}
+    >>> estimator_changes(VesselScenario(), "stuck", "earth")["rls"].bias_frame
+    'earth'
+    """
+    if (estimator, bias_frame) == (base.rls.estimator, base.rls.bias_frame):
+        return {}
+    return {"rls": dataclasses.replace(base.rls, estimator=estimator, bias_frame=bias_frame)}
+
+
 def scenario_of(spec: RunSpec) -> Any:
     """The scenario object of :mod:`pan_fmu.scenarios` that the run simulates.
 
-    The estimator is the run's (``rls.estimator``); the stop time is the run's, which the
-    campaign has put on the scenario's grid of communication steps (100 s of the vessel: 359
-    steps of 0.2785 s).
+    The estimator is the run's (``rls.estimator``, ``rls.bias_frame``); the stop time is the
+    run's, which the campaign has put on the scenario's grid of communication steps (100 s of
+    the vessel: 359 steps of 0.2785 s).
 
     Examples
     --------
@@ -108,8 +125,7 @@ def scenario_of(spec: RunSpec) -> Any:
     }
     if spec.excitation is not None:
         changes["excitation"] = spec.excitation
-    if spec.estimator != base.rls.estimator:
-        changes["rls"] = dataclasses.replace(base.rls, estimator=spec.estimator)
+    changes.update(estimator_changes(base, spec.estimator, spec.bias_frame))
     if spec.scenario == "vessel":
         changes["seed"] = spec.seed
     return base.replace(**changes)

@@ -88,6 +88,8 @@ class RunSpec:
         Reference parameter overrides of the scenario.
     estimator : str
         The allocator's estimator (``RLSSettings.estimator``).
+    bias_frame : str
+        The frame of the estimator's bias (``RLSSettings.bias_frame``).
     """
 
     run_id: str
@@ -103,6 +105,7 @@ class RunSpec:
     seed: int
     reference: tuple[tuple[str, float], ...]
     estimator: str = "paper"
+    bias_frame: str = "body"
 
     def parameters(self) -> dict[str, object]:
         """Return the run's parameters as the flat columns of ``summary.csv``."""
@@ -151,7 +154,8 @@ def draw_case(config: CampaignConfig, case: int) -> list[RunSpec]:
                     scenario=config.scenario, stop_time=config.stop_time,
                     timeout=config.timeout, algorithm=config.algorithm,
                     adaptive=config.adaptive, excitation=config.excitation, faults=faults,
-                    seed=seed, reference=reference, estimator=config.estimator)
+                    seed=seed, reference=reference, estimator=config.estimator,
+                    bias_frame=config.bias_frame)
             for alloc in config.allocators]
 
 

@@ -3,8 +3,9 @@
 :func:`scenario_system` wires the four FMUs of a scenario (SSP component names ``plant``,
 ``observer``, ``controller``, ``allocator``, in the Gauss-Seidel order of the timing convention,
 docs/closed-loop.md) as :attr:`pan_fmu.scenarios.ScalarScenario.connections` says, element by
-element (``allocator.u[2] -> plant.u[2]``). Every parameter of every FMU is written into the system
-with its value: the value the FMU's slave (``models/``) takes from the defaults of
+element (``allocator.u[2] -> plant.u[2]``; an output named by one of its elements is that element,
+the vessel's ``plant.eta[3] -> allocator.psi``). Every parameter of every FMU is written into the
+system with its value: the value the FMU's slave (``models/``) takes from the defaults of
 :mod:`pan_fmu.scenarios` (:func:`slave_parameters`; ``tests/test_cosim_scenarios.py`` checks
 them against the scenario dataclasses), and the allocator's ``measurement_delay`` of the
 chosen master algorithm (:data:`pan_fmu.adaptation.adaptive.MEASUREMENT_DELAY`). The default
@@ -85,6 +86,14 @@ def _elements(fmu: Path, causality: str) -> dict[str, list[str]]:
     return out
 
 
+def _element_names(fmu: Path, output: str) -> list[str]:
+    """The structured element names of an output named by its base (``eta``: ``eta[1]``..) or
+    by one of its elements (``eta[3]``)."""
+    if _ELEMENT.match(output)["index"]:
+        return [output]
+    return _elements(fmu, "output")[output]
+
+
 def scenario_system(name: str, fmu_dir: str | Path, algorithm: str = "gauss-seidel") -> System:
     """The system of scenario ``name`` over the FMUs in ``fmu_dir``.
 
@@ -133,7 +142,7 @@ def scenario_system(name: str, fmu_dir: str | Path, algorithm: str = "gauss-seid
     connections = []
     for (target, variable), (source, output) in scenario.connections.items():
         ends = _elements(sources[target], "input")[variable]
-        starts = _elements(sources[source], "output")[output]
+        starts = _element_names(sources[source], output)
         if len(ends) != len(starts):
             raise ValueError(f"{source}.{output} has {len(starts)} elements, "
                              f"{target}.{variable} {len(ends)}")

@@ -19,7 +19,7 @@ from pathlib import Path
 
 from fmpy.util import write_csv
 
-from pan_fmu.adaptation.estimation import ESTIMATORS
+from pan_fmu.adaptation.estimation import BIAS_FRAMES, ESTIMATORS
 from pan_fmu.campaign.sampling import Fault
 from pan_fmu.experiment.runs import compare, run_experiment
 from pan_fmu.experiment.settings import ALLOCATORS, BUILD_DIR, MAX_DPI, RunSettings
@@ -104,6 +104,9 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--estimator", choices=ESTIMATORS, default="paper",
                         help="the allocator's estimator: paper (RLS of w, default) or stuck "
                              "(also finds stuck actuators and their positions)")
+    parser.add_argument("--bias-frame", choices=BIAS_FRAMES, default="body",
+                        help="the frame of the estimator's bias (vessel's current): body (the "
+                             "paper's, default) or earth (turned by the measured heading)")
     parser.add_argument("--fault", type=_fault_token, action="append", dest="faults",
                         metavar="ACTUATOR:KIND:VALUE@TIME",
                         help="a fault of the plant from TIME s on, repeatable; replaces the "
@@ -176,7 +179,7 @@ def _options(args: argparse.Namespace) -> dict[str, object]:
     faults = () if args.no_faults else None if args.faults is None else tuple(args.faults)
     return {"excitation": args.excitation, "seed": args.seed, "stop_time": args.stop_time,
             "algorithm": args.algorithm, "adaptive": not args.no_adapt,
-            "estimator": args.estimator, "faults": faults,
+            "estimator": args.estimator, "bias_frame": args.bias_frame, "faults": faults,
             "reference": tuple(args.reference)}
 
 

@@ -22,12 +22,12 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from pan_fmu.adaptation.estimation import ESTIMATORS
+from pan_fmu.adaptation.estimation import BIAS_FRAMES, ESTIMATORS
 from pan_fmu.allocation import ALLOCATORS as _STRATEGIES
 from pan_fmu.blocks import whole_steps
 from pan_fmu.build import ROOT
 from pan_fmu.campaign.config import FAULT_KINDS, REFERENCE_KEYS
-from pan_fmu.campaign.runners import fault_schedule, reference_changes
+from pan_fmu.campaign.runners import estimator_changes, fault_schedule, reference_changes
 from pan_fmu.campaign.sampling import Fault
 from pan_fmu.fmi.integer import check_integer
 from pan_fmu.loop import ALGORITHMS
@@ -74,6 +74,10 @@ class RunSettings:
     estimator : str, optional
         The allocator's estimator, one of :data:`~pan_fmu.adaptation.estimation.ESTIMATORS`:
         ``"paper"`` (default) or ``"stuck"`` (docs/stuck-actuators.md).
+    bias_frame : str, optional
+        The frame of the estimator's bias, one of
+        :data:`~pan_fmu.adaptation.estimation.BIAS_FRAMES`: ``"body"`` (default, the paper's)
+        or ``"earth"`` (the vessel's current fixed in the earth frame; the vessel only).
 
     Examples
     --------
@@ -93,12 +97,17 @@ class RunSettings:
     faults: tuple[Fault, ...] | None = None
     reference: tuple[tuple[str, float], ...] = ()
     estimator: str = "paper"
+    bias_frame: str = "body"
 
     def __post_init__(self) -> None:
         _check_choice("scenario", self.scenario, tuple(SCENARIOS))
         _check_choice("allocator", self.allocator, ALLOCATORS)
         _check_choice("algorithm", self.algorithm, ALGORITHMS)
         _check_choice("estimator", self.estimator, ESTIMATORS)
+        _check_choice("bias_frame", self.bias_frame, BIAS_FRAMES)
+        if self.bias_frame == "earth" and self.scenario != "vessel":
+            raise ValueError(f"bias_frame 'earth' needs a heading: the vessel only, not "
+                             f"{self.scenario!r}")
         if self.excitation is not None and not 0 <= self.excitation <= 1:
             raise ValueError(f"excitation must be in [0, 1] (a fraction of the half-range), "
                              f"not {self.excitation!r}")
@@ -128,8 +137,7 @@ class RunSettings:
                                       "stop_time": self.steps * base.step}
         if self.excitation is not None:
             changes["excitation"] = self.excitation
-        if self.estimator != base.rls.estimator:
-            changes["rls"] = dataclasses.replace(base.rls, estimator=self.estimator)
+        changes.update(estimator_changes(base, self.estimator, self.bias_frame))
         if "seed" in {f.name for f in dataclasses.fields(base)}:
             changes["seed"] = self.seed
         if self.faults is not None:
@@ -161,6 +169,7 @@ class RunSettings:
         table: dict[str, object] = {
             "scenario": self.scenario, "allocator": self.allocator,
             "adaptive (RLS)": self.adaptive, "estimator": self.estimator,
+            "bias frame": self.bias_frame,
             "excitation": float(model.excitation),
             "seed": self.seed if self.scenario == "vessel" else "- (no noise)",
             "stop time [s]": round(model.stop_time, 9), "step [s]": model.step,
