@@ -164,6 +164,15 @@ for _method in ALLOCATORS:
 _STUCK = VESSEL.replace(rls=dataclasses.replace(VESSEL.rls, estimator="stuck"))
 CASES["Allocator_n3m6:stuck"] = (lambda: _STUCK.make_allocator("pan"), allocator_inputs(3, 0.01),
                                  0.2785, {"rls_estimator": "stuck"})
+_EARTH = VESSEL.replace(rls=dataclasses.replace(VESSEL.rls, estimator="stuck", bias_frame="earth"))
+
+
+def _with_heading(rng, k):
+    return {**allocator_inputs(3, 0.01)(rng, k), "psi": 0.05 * k}
+
+
+CASES["Allocator_n3m6:earth"] = (lambda: _EARTH.make_allocator("pan"), _with_heading, 0.2785,
+                                 {"rls_estimator": "stuck", "rls_bias_frame": "earth"})
 
 
 def run_pair(path: Path, block, make_inputs, h, parameters, steps=60, seed=1):
@@ -283,6 +292,7 @@ def test_simulate_fmu_with_csv_inputs(fmus, tmp_path):
 @pytest.mark.parametrize("name,steps_h,parameters", [
     ("Allocator_n3m6", 0.2785, {"method": "pan", "excitation": 0.05}),
     ("Allocator_n3m6", 0.2785, {"method": "pan", "rls_estimator": "stuck"}),
+    ("Allocator_n3m6", 0.2785, {"rls_estimator": "stuck", "rls_bias_frame": "earth"}),
     ("SupplyVessel", 0.2785, {"seed": 3}),
     ("ScalarPlant", 0.1, {"x0": 1.0}),
 ])
