@@ -13,7 +13,7 @@ With ``--bias-drift`` the RLS's ``bias_drift`` replaces the scenario's: how fast
 estimate follows the current decides how far the healthy estimates sit below 1 (the table of
 the loss-only runs). With ``--bias-frame earth`` the RLS models the bias in the earth frame
 (``RLSSettings.bias_frame``: the current fixed in the earth frame, turned into the body frame
-by the measured heading).
+by the measured heading). ``--forgetting`` replaces the RLS's forgetting factor.
 
 Usage::
 
@@ -133,6 +133,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="the RLS's bias_drift instead of the scenario's")
     parser.add_argument("--bias-frame", choices=BIAS_FRAMES, default=None,
                         help="the RLS's bias_frame instead of the scenario's (body)")
+    parser.add_argument("--forgetting", type=float, default=None,
+                        help="the RLS's forgetting factor instead of the scenario's (0.99)")
     parser.add_argument("--workers", type=int, default=1, help="processes (default 1)")
     args = parser.parse_args(argv)
     estimators = args.estimators.split(",")
@@ -143,7 +145,8 @@ def main(argv: list[str] | None = None) -> int:
     config = load_config(args.config, runs=args.runs)
     specs = [s for s in draw_runs(config) if s.faults]
     changes = {name: value for name, value in (("bias_drift", args.bias_drift),
-                                                ("bias_frame", args.bias_frame))
+                                                ("bias_frame", args.bias_frame),
+                                                ("forgetting", args.forgetting))
                if value is not None}
     results = {}
     with ProcessPoolExecutor(args.workers) as pool:

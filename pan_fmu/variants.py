@@ -94,6 +94,10 @@ VARIANTS: dict[str, Variant] = {
     "vessel-bias-tracking": Variant(
         "vessel", "the RLS's current bias drifts 4 times faster (bias_drift 2 instead of 0.5)",
         rls=MappingProxyType({"bias_drift": 2.0})),
+    "vessel-earth-bias": Variant(
+        "vessel", "the RLS's current bias in the earth frame, turned by the measured heading, "
+        "drifting twice as fast (bias_frame earth, bias_drift 1)",
+        rls=MappingProxyType({"bias_frame": "earth", "bias_drift": 1.0})),
 }
 
 

@@ -26,6 +26,14 @@ def test_the_paper_vessel_healthy_thrusters_end_low_and_a_faster_bias_fixes_it()
     assert healthy < 0.02 and faulty < 0.05
 
 
+@pytest.mark.parametrize("allocator", ["pan", "qp"])
+def test_the_earth_frame_bias_meets_both_goals_on_the_paper_vessel(allocator):
+    """bias_frame earth, bias_drift 1: healthy within 0.02 of 1, faulty within 0.05."""
+    _, earth, _ = simulate_variant("vessel-earth-bias", allocator)
+    healthy, faulty = _final_errors(earth)
+    assert healthy < 0.02 and faulty < 0.05
+
+
 def test_weighted_qp_is_worse_than_pan_in_y_and_psi_in_the_first_50_s():
     """Figure 13's claim holds with (44) weighted 1:1; with the default weights it is reversed."""
     def early(name, allocator):
