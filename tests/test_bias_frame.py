@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -151,3 +153,15 @@ def test_the_bias_frame_is_chosen_by_name_where_users_choose_it():
     assert parse_vehicle(plane).rls.bias_frame == "body"
     with pytest.raises(VehicleError, match="rls.bias_frame: bias_frame 'earth' needs"):
         parse_vehicle({**plane, "rls": {"bias_frame": "earth"}})
+
+
+def test_the_benchmark_takes_the_bias_frame():
+    script = [sys.executable, str(ROOT / "benchmarks" / "stuck_estimator.py")]
+    proc = subprocess.run([*script, "--runs", "1", "--estimators", "stuck", "--bias-frame",
+                           "earth", "--forgetting", "0.999"], cwd=ROOT, capture_output=True,
+                          text=True, check=True)
+    assert "in-process loop, RLS bias_frame earth, RLS forgetting 0.999" in proc.stdout
+    assert "| stuck | effectiveness (2) |" in proc.stdout
+    bad = subprocess.run([*script, "--bias-frame", "ned"], cwd=ROOT, capture_output=True,
+                         text=True)
+    assert bad.returncode == 2 and "--bias-frame" in bad.stderr
