@@ -14,10 +14,11 @@ from fmpy.util import read_csv
 
 from pan_fmu.adaptation.estimation import EffectivenessRLS, RLSSettings
 from pan_fmu.adaptation.stuck import StuckActuatorRLS
-from pan_fmu.campaign.config import default_config, load_config
+from pan_fmu.campaign.config import default_config, load_config, parse_config
 from pan_fmu.campaign.report import reproduce_command
-from pan_fmu.campaign.runners import scenario_of
-from pan_fmu.campaign.sampling import draw_case
+from pan_fmu.campaign.runners import make_runner, scenario_of
+from pan_fmu.campaign.sampling import draw_case, draw_runs
+from pan_fmu.campaign.task import execute
 from pan_fmu.cli import main
 from pan_fmu.experiment.settings import RunSettings
 from pan_fmu.loop import simulate_loop
@@ -165,3 +166,22 @@ def test_the_benchmark_takes_the_bias_frame():
     bad = subprocess.run([*script, "--bias-frame", "ned"], cwd=ROOT, capture_output=True,
                          text=True)
     assert bad.returncode == 2 and "--bias-frame" in bad.stderr
+
+
+def test_a_campaign_run_with_the_earth_frame_reproduces_the_loop_in_cosimulation():
+    """[campaign] bias_frame reaches the Allocator FMU (rls_bias_frame) of a co-simulated run."""
+    data = {"campaign": {"scenario": "vessel", "runs": 1, "seed": 5, "allocators": ["pan"],
+                         "stop_time": 55.7, "estimator": "stuck", "bias_frame": "earth"},
+            "faults": {"count": [1, 1], "time": [5.0, 20.0], "kinds": {"stuck": 1}}}
+    config = parse_config(data)
+    spec = draw_runs(config)[0]
+    assert (spec.estimator, spec.bias_frame) == ("stuck", "earth")
+    cosim = execute(spec, make_runner(config))
+    loop = execute(spec, make_runner(dataclasses.replace(config, runner="loop")))
+    body = execute(dataclasses.replace(spec, bias_frame="body"),
+                   make_runner(dataclasses.replace(config, runner="loop")))
+    assert cosim["status"] == loop["status"] == "ok", cosim["error"]
+    names = make_runner(config).metric_names
+    for name in names:
+        assert cosim[name] == pytest.approx(loop[name], rel=1e-9, abs=1e-12), name
+    assert any(body[name] != loop[name] for name in names)
