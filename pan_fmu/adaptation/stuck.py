@@ -26,20 +26,26 @@ the two parts are not identifiable alike:
   things make s identifiable here. First, the offset is attributed only to actuators that do
   not respond (found as above): s_j is then one number along the column B_j. Second, a
   stick is a step while the current drifts slowly: the step of the unexplained force
-  D = d_hat, from before the stick to when actuator j is found not responding, is
-  B_j (s_j - w_hat_j u_j) plus the drift of the current over that interval, so
+  D = d_hat + B s_hat (the stuck actuators' force already found is taken out of d_hat and
+  given to the RLS, y - B s_hat), from before the stick to when actuator j is found not
+  responding, is B_j (s_j - w_hat_j u_j) plus the drift of the current over that interval, so
 
       s_hat_j = B_j^T (D - D_ref,j) / ||B_j||^2 + w_hat_j u_j,
 
   D_ref,j being the value of D ``lookback`` updates before the last update at which j was still
-  responding (w_hat_j >= ``w_high``): the stick happened after it, and the lookback keeps the
-  part of the step that D had already absorbed while w_hat_j fell to ``w_high`` out of D_ref,j.
+  seen responding by both RLS (w_hat_j and w_fast_j >= ``w_high``): the stick happened after
+  it, and the lookback keeps the part of the step that D had already absorbed while w_hat_j
+  fell to ``w_high`` out of D_ref,j. The fast RLS matters when w_hat_j stays high for a while
+  after the stick, as for a thruster stuck while saturated, which the excitation cannot move.
   The relation holds whatever w_hat_j has reached, so s_hat_j is the mean of its values over
   the updates from w_hat_j <= ``w_measure`` on, and it is frozen when j is found stuck (the
   later drift of the current is the current's, not the actuator's). Its error is the drift of
   the current over the interval: small while the vessel holds its heading, large when it turns
-  meanwhile (the current is fixed in the earth frame, d in the body frame turns with the
-  heading); docs/stuck-actuators.md measures it. Two stuck actuators with equal columns and
+  meanwhile if d is modelled in the body frame (the current is fixed in the earth frame, its
+  force on the hull turns with the heading). With ``bias_frame = "earth"`` D is kept in the
+  earth frame, D = d_e + J(psi) B s_hat, and the step is turned into the body frame at the
+  heading of the measurement, J(psi)^T (D - D_ref,j): a turn is then no step.
+  docs/stuck-actuators.md measures both. Two stuck actuators with equal columns and
   the same onset are one offset along that column and cannot be told apart; stuck at
   different times, each step is its own.
 
@@ -165,7 +171,8 @@ class StuckActuatorRLS:
 
     @property
     def bias(self) -> np.ndarray:
-        """The estimate of d (n,): the slow force, stuck actuators' offsets included."""
+        """The estimate of d (n,) at the last heading: the slow force, without the force
+        B s_hat of the actuators found stuck (given to the RLS)."""
         return self.rls.bias
 
     @property
@@ -178,24 +185,33 @@ class StuckActuatorRLS:
         """Covariance resets of the RLS so far."""
         return self.rls.resets
 
-    def update(self, u, y) -> np.ndarray:
+    def update(self, u, y, psi: float | None = None) -> np.ndarray:
         """Take one measurement y of the force produced by u; return the new estimate of w.
 
         Both RLS updates are the paper's (:meth:`EffectivenessRLS.update
-        <pan_fmu.adaptation.estimation.EffectivenessRLS.update>`); then each actuator's state
-        (responding, neither, stuck) and position follow from w_hat, the fast estimate and
-        d_hat (module doc). A non-finite ``u`` or ``y`` is skipped, as the RLS skips it.
+        <pan_fmu.adaptation.estimation.EffectivenessRLS.update>`), of y - B s_hat (the stuck
+        actuators' force is given); then each actuator's state (responding, neither, stuck)
+        and position follow from w_hat, the fast estimate and d_hat (module doc). ``psi`` is
+        the heading, for ``bias_frame = "earth"``. A non-finite ``u``, ``y`` or ``psi`` is
+        skipped, as the RLS skips it.
         """
-        w = self.rls.update(u, y)
-        fast = self.fast.update(u, y)
+        given = self.B @ self._positions
+        own = np.asarray(y, dtype=float).reshape(self.n) - given
+        w = self.rls.update(u, own, psi)
+        fast = self.fast.update(u, own, psi)
         u = np.asarray(u, dtype=float).reshape(self.m)
-        if not (np.isfinite(u).all() and np.isfinite(np.asarray(y, dtype=float)).all()):
+        if not (np.isfinite(u).all() and np.isfinite(own).all()
+                and (not self.rls.earth or np.isfinite(psi))):
             return w
-        force = self.rls.bias
+        turn = self.rls.to_body
+        # the unexplained force, in the bias frame: d_hat and the stuck actuators' force
+        force = self.rls.bias_state + turn.T @ given
         responding = w >= self.w_high
-        self._reference[responding] = self._history[0]
+        self._reference[responding & (fast >= self.w_high)] = self._history[0]
         self._history.append(force)
         released = self.stuck & responding
+        if released.any():  # their force is the bias's again
+            self._give_back(self.B[:, released] @ self._positions[released])
         self.stuck[released], self._positions[released] = False, 0.0
         self._sum[responding], self._count[responding] = 0.0, 0.0
         self._falling[responding] = 0.0
@@ -203,7 +219,10 @@ class StuckActuatorRLS:
         self._falling[falling] += 1.0
         measure = falling & (self._count < MEASURE_STEPS)
         if measure.any():
-            step = np.einsum("ji,ji->j", self._project[measure], force - self._reference[measure])
+            change = force - self._reference[measure]
+            if self.rls.earth:  # the step of d_e, into the frame of y at this heading
+                change = change @ turn.T
+            step = np.einsum("ji,ji->j", self._project[measure], change)
             self._sum[measure] += step + w[measure] * u[measure]
             self._count[measure] += 1.0
         self._quiet = np.where(fast <= self.w_low, self._quiet + 1.0, 0.0)
@@ -215,7 +234,14 @@ class StuckActuatorRLS:
             position = np.where(fresh, self._sum[found] / np.maximum(self._count[found], 1.0), 0.0)
             self._positions[found] = np.clip(position, self.lower[found], self.upper[found])
             self.stuck[found] = True
+            self._give_back(-self.B[:, found] @ self._positions[found])
         return w
+
+    def _give_back(self, force: np.ndarray) -> None:
+        """Add a force of the frame of y to both RLS's bias estimates (a stuck actuator's force
+        leaves d_hat when its position is taken as given, and returns when it responds)."""
+        self.rls.absorb(force)
+        self.fast.absorb(force)
 
 
 def make_estimator(B, settings: RLSSettings | None = None, w0=None, bounds=None):
