@@ -6,6 +6,8 @@ y(t+h) = g u(t); ``Feedthrough`` y = g u at every instant (declared in its Model
 
 from __future__ import annotations
 
+import subprocess
+import sys
 import tempfile
 import zipfile
 from pathlib import Path
@@ -179,6 +181,46 @@ def test_failing_run_writes_its_rows_and_ctrl_c_inside_an_fmu_is_an_interrupt(fm
     with pytest.raises(KeyboardInterrupt):
         guarded("run", lambda: simulate(loop(fmus, interrupt_time=0.25)), csv)
     assert len(read_csv(csv)) == 4  # t = 0 to 0.3: the step from 0.3 was interrupted
+
+
+def test_an_fmu_logging_through_fmpy_after_a_cosimulation_is_printed_not_a_crash(fmus):
+    """FMPy's native log proxy keeps one logger per process, the last one given to it: the
+    master's must outlive the run, or the next FMU that logs through FMPy's default callbacks
+    calls freed memory. In a process of its own: that is a segmentation fault."""
+    script = f"""
+import gc, sys
+from pathlib import Path
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+from pan_fmu.cosim import Component, Connection, System, simulate
+from pan_fmu.fmi import teardown
+
+teardown.guard()
+teardown.set_exit_status(0)
+integrator, gain = Path({str(fmus["Integrator"])!r}), Path({str(fmus["Gain"])!r})
+simulate(System("loop", (Component("integ", integrator), Component("gain", gain)),
+                (Connection("integ", "x", "gain", "u"), Connection("gain", "y", "integ", "u")),
+                stop_time=0.2, step_size=0.1))
+gc.collect()
+md = read_model_description(str(integrator))
+fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(integrator)), instanceName="other",
+                modelIdentifier=md.coSimulation.modelIdentifier)
+fmu.instantiate()  # FMPy's default callbacks: its logger prints
+fmu.setDebugLogging(True, [])
+fmu.setupExperiment(startTime=0.0)
+fmu.enterInitializationMode()
+fmu.exitInitializationMode()
+fmu.setReal([v.valueReference for v in md.modelVariables if v.name == "fail_time"], [0.0])
+try:
+    fmu.doStep(0.0, 0.1)  # logs its refusal, then answers fmi2Discard
+except Exception as error:
+    print(error)
+print("still running")
+"""
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "refusing to step at t = 0.0" in done.stdout and "still running" in done.stdout
 
 
 def test_ssp_round_trip_keeps_structure_parameters_and_experiment(fmus, tmp_path):

@@ -8,6 +8,7 @@ import dataclasses
 import json
 import subprocess
 import sys
+import weakref
 from pathlib import Path
 
 import numpy as np
@@ -39,6 +40,19 @@ SCALAR, VESSEL = ScalarScenario(), VesselScenario()
 FMI_ERROR, FMI_WARNING = 3, 1
 
 
+def _route(env, instance, status, category, message) -> None:
+    target = _INSTANCES.get(instance.decode("utf-8", "replace"))
+    if target is not None:
+        target.log.append((status, message.decode()))
+
+
+#: FMPy's native log proxy (addLoggerProxy) holds one logger per process, the last one it was
+#: given, and a freed one crashes the next FMU that logs through FMPy: every Instance shares this
+#: one, never freed, which hands each message to the live Instance of that instance name
+_INSTANCES: weakref.WeakValueDictionary[str, Instance] = weakref.WeakValueDictionary()
+_LOGGER = fmi2CallbackLoggerTYPE(_route)
+
+
 class Instance:
     """One FMU instance through FMPy's FMU2Slave, with its log and the status of each call."""
 
@@ -52,15 +66,13 @@ class Instance:
             guid=self.md.guid, unzipDirectory=self.unzip, instanceName=name,
             modelIdentifier=self.md.coSimulation.modelIdentifier, fmiCallLogger=self.calls.append,
         )
+        _INSTANCES[name] = self
         self.callbacks = fmi2CallbackFunctions()
-        self.callbacks.logger = fmi2CallbackLoggerTYPE(self._logger)
+        self.callbacks.logger = _LOGGER
         self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(ctypes.CDLL(None).calloc)
         self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(ctypes.CDLL(None).free)
         addLoggerProxy(ctypes.byref(self.callbacks))
         self.fmu.instantiate(callbacks=self.callbacks)
-
-    def _logger(self, env, instance, status, category, message):
-        self.log.append((status, message.decode()))
 
     def start(self, **parameters) -> None:
         """Set up, set parameters (base name -> value, array or scalar), initialise."""

@@ -24,14 +24,14 @@ from __future__ import annotations
 import ctypes
 import math
 import zipfile
-from collections import deque
+from collections import Counter, deque
 from collections.abc import Sequence
 from contextlib import ExitStack
 from pathlib import Path
 
 import numpy as np
 from fmpy import read_model_description
-from fmpy.fmi1 import FMICallException, calloc, free
+from fmpy.fmi1 import FMICallException, calloc, free, printLogMessage
 from fmpy.fmi2 import (
     FMU2Slave,
     fmi2CallbackAllocateMemoryTYPE,
@@ -56,6 +56,28 @@ _LOG_LINES = 5
 _WARNING, _ERROR, _FATAL = 1, 3, 4  # fmi2Warning, fmi2Error, fmi2Fatal
 #: the last log messages of each FMU instance, by instance name
 _LOGS: dict[str, deque[str]] = {}
+#: instance names of the FMUs the running co-simulations have instantiated
+_RUNNING: Counter[str] = Counter()
+
+
+def _log(component, instance: bytes, status: int, category: bytes, message: bytes) -> None:
+    """The logger of every FMU instance this master creates: its last messages are kept in
+    ``_LOGS``, by instance name; a message of an instance it did not create is printed, as
+    FMPy's default logger prints it."""
+    name = instance.decode("utf-8", "replace") if instance else ""
+    if _RUNNING[name]:
+        _LOGS.setdefault(name, deque(maxlen=_LOG_LINES)).append(
+            message.decode("utf-8", "replace"))
+    else:
+        printLogMessage(component, instance, status, category, message)
+
+
+#: FMPy formats an FMU's log message (a printf format and its arguments, which ctypes cannot
+#: pass to Python) in a native proxy, ``fmpy.logging.addLoggerProxy``, that holds one logger for
+#: the whole process: the last one it was given. A logger that is then freed leaves every FMU of
+#: the process that logs through FMPy calling freed memory (a crash, even in FMPy's default
+#: callbacks). So all instances share this one, created once and never freed.
+_LOGGER = fmi2CallbackLoggerTYPE(_log)
 
 
 class CosimError(RuntimeError):
@@ -86,6 +108,8 @@ class _Slave:
         self.name = component.name
         self.messages = _LOGS.setdefault(self.name, deque(maxlen=_LOG_LINES))
         self.messages.clear()
+        _RUNNING[self.name] += 1
+        stack.callback(_RUNNING.subtract, [self.name])  # the last to run: after fmi2FreeInstance
         source = Path(component.source)
         unpacked = source.is_dir()  # the folder of an FMU unpacked by the caller, used as it is
         if not (source.is_file() or unpacked and (source / "modelDescription.xml").is_file()):
@@ -129,15 +153,10 @@ class _Slave:
         self.fmu.exitInitializationMode()
         self.initialised = True
 
-    def _make_callbacks(self) -> fmi2CallbackFunctions:
-        def logger(component, instance, status, category, message):
-            # routed by instance name: FMUs built by the same tool may share one logger
-            name = instance.decode("utf-8", "replace") if instance else self.name
-            _LOGS.setdefault(name, deque(maxlen=_LOG_LINES)).append(
-                message.decode("utf-8", "replace"))
-
+    @staticmethod
+    def _make_callbacks() -> fmi2CallbackFunctions:
         callbacks = fmi2CallbackFunctions()
-        callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+        callbacks.logger = _LOGGER
         callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         addLoggerProxy(ctypes.byref(callbacks))
