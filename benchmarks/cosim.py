@@ -15,9 +15,9 @@ the clock starts, so no engine inherits another's caches or pays for imports; th
 the medians of ``--repeats`` runs of the wall time, the real-time factor (simulated time / wall
 time), the CPU time of the process (all threads; on a shared machine a fairer comparison than
 wall time) and its ratios to libcosim and
-to the in-process loop. The set-up (unpacking, loading, initialising: the CPU time of a run of
-one communication step) is then taken off each engine's CPU time, and the last column compares
-what is left, the cost of the steps, with the loop's. Usage::
+to the in-process loop. The set-up (unpacking, loading, initialising: a run of one
+communication step) is then taken off each engine's wall and CPU time, and the last two
+columns compare what is left, the cost of the steps, with the loop's. Usage::
 
     .venv/bin/python benchmarks/cosim.py [--repeats 3] [--stop-time S] [--scenarios scalar vessel]
 """
@@ -47,6 +47,9 @@ def _warm() -> None:
 
     for scenario in ("scalar", "vessel"):  # numba loads the compiled kernels on their first call
         simulate_loop(scenario, "pan", stop_time=1.0)
+    # the scalar plant's first discretisation (scipy's expm) wakes OpenBLAS's worker thread,
+    # which then spins for about 0.1 s of CPU before it sleeps: not in the timed run
+    time.sleep(0.5)
 
 
 def _timed(engine: str, ssp: str, scenario: str, stop: float,
@@ -136,13 +139,14 @@ def main(argv: list[str] | None = None) -> int:
                     runs.append(_isolated(_timed, engine, str(archives[scenario]), scenario,
                                           stop, algorithm))
                     setups.append(_isolated(_timed, engine, str(archives[scenario]), scenario,
-                                            model.step, algorithm)[1])
+                                            model.step, algorithm))
                 except Exception as error:  # an engine that cannot run this archive
                     print(f"{scenario} {engine}: cannot run ({error})", file=sys.stderr)
                     break
             times[engine, algorithm] = (
                 (statistics.median(w for w, _ in runs), statistics.median(c for _, c in runs),
-                 statistics.median(setups)) if runs else None)
+                 statistics.median(w for w, _ in setups), statistics.median(c for _, c in setups))
+                if runs else None)
         rows += [(scenario, stop, engine, algorithm, t, times)
                  for (engine, algorithm), t in times.items()]
     _print(rows)
@@ -152,21 +156,24 @@ def main(argv: list[str] | None = None) -> int:
 def _print(rows) -> None:
     header = (f"{'scenario':8} {'engine':9} {'algorithm':12} {'sim [s]':>8} {'wall [s]':>9} "
               f"{'RTF':>7} {'CPU [s]':>8} {'CPU/libcosim':>13} {'CPU/loop':>9} "
-              f"{'set-up CPU [s]':>15} {'steps CPU/loop':>15}")
+              f"{'set-up wall/CPU [s]':>20} {'steps wall/loop':>16} {'steps CPU/loop':>15}")
     print(header)
     print("-" * len(header))
     for scenario, stop, engine, algorithm, t, times in rows:
         if t is None:
             print(f"{scenario:8} {engine:9} {algorithm:12} {stop:8.1f} {'-':>9}")
             continue
-        wall, cpu, setup = t
+        wall, cpu, setup_wall, setup_cpu = t
         libcosim = times.get(("libcosim", "jacobi"))
         loop = times.get(("loop", algorithm)) or times.get(("loop", "jacobi"))
         ratio_l = f"{cpu / libcosim[1]:13.2f}" if libcosim else f"{'-':>13}"
         ratio_p = f"{cpu / loop[1]:9.2f}" if loop else f"{'-':>9}"
-        steps = f"{(cpu - setup) / (loop[1] - loop[2]):15.2f}" if loop else f"{'-':>15}"
+        steps = (f"{(wall - setup_wall) / (loop[0] - loop[2]):16.2f} "
+                 f"{(cpu - setup_cpu) / (loop[1] - loop[3]):15.2f}"
+                 if loop else f"{'-':>16} {'-':>15}")
+        setup = f"{setup_wall:.3f}/{setup_cpu:.3f}"
         print(f"{scenario:8} {engine:9} {algorithm:12} {stop:8.1f} {wall:9.3f} {stop / wall:7.1f} "
-              f"{cpu:8.3f} {ratio_l} {ratio_p} {setup:15.3f} {steps}")
+              f"{cpu:8.3f} {ratio_l} {ratio_p} {setup:>20} {steps}")
 
 
 if __name__ == "__main__":

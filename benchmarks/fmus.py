@@ -110,8 +110,11 @@ def input_layout(path) -> list[tuple[str, int]]:
 
 
 def rows(steps: list[dict], layout: list[tuple[str, int]]) -> np.ndarray:
-    """The recorded inputs of each step as one row in the FMU's input order (``layout``)."""
-    return np.array([np.concatenate([np.ravel(step[name]) for name, _ in layout])
+    """The recorded inputs of each step as one row in the FMU's input order (``layout``); an
+    input the block was not given in the loop (the scalar Allocator's heading ``psi``) is 0,
+    what an unconnected FMU input reads."""
+    return np.array([np.concatenate([np.ravel(step.get(name, np.zeros(max(size, 1))))
+                                     for name, size in layout])
                      for step in steps])
 
 
