@@ -109,6 +109,7 @@ def run_pending(client: Any, specs: Sequence[RunSpec], run: RunFunction, store: 
         module docstring) are those of ``specs`` still missing from ``store.done``.
     """
     require("distributed", "pan-fmu campaign")
+    import dask
     from distributed import KilledWorker, as_completed
 
     pending = [s for s in specs if s.run_id not in store.done]
@@ -119,7 +120,10 @@ def run_pending(client: Any, specs: Sequence[RunSpec], run: RunFunction, store: 
     failed = 0
     if pending:
         batch = uuid.uuid4().hex[:8]  # keys unique on a scheduler shared by several campaigns
-        run_future = client.submit(_carry, run, key=f"pan-fmu-runner-{batch}", pure=False)
+        # the run function carries the scenario's archive, FMUs and all (about 15 MB): sent
+        # once, on purpose (see the module's docstring), not a graph to warn about
+        with dask.config.set({"distributed.admin.large-graph-warning-threshold": "256MB"}):
+            run_future = client.submit(_carry, run, key=f"pan-fmu-runner-{batch}", pure=False)
         futures = client.map(execute, pending, run=run_future, pure=False,
                              key=[f"pan-fmu-run-{s.run_id}-{batch}" for s in pending])
         spec_of = dict(zip(futures, pending, strict=True))
