@@ -120,7 +120,7 @@ def run_pending(client: Any, specs: Sequence[RunSpec], run: RunFunction, store: 
     failed = 0
     if pending:
         batch = uuid.uuid4().hex[:8]  # keys unique on a scheduler shared by several campaigns
-        # the run function carries the scenario's archive, FMUs and all (about 15 MB): sent
+        # the run function carries the scenario's archive, FMUs and all (about 10 MB): sent
         # once, on purpose (see the module's docstring), not a graph to warn about
         with dask.config.set({"distributed.admin.large-graph-warning-threshold": "256MB"}):
             run_future = client.submit(_carry, run, key=f"pan-fmu-runner-{batch}", pure=False)
