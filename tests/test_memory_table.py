@@ -126,13 +126,35 @@ def test_the_front_claims_the_table_of_the_slave_it_instantiated(fmus, tmp_path)
         driven.close()
 
 
-def test_memory_table_addresses_are_the_variables():
+def _vessel_slave(name: str):
+    """A SupplyVessel slave constructed here, in Python, not by an FMU."""
     script = Path(__file__).resolve().parents[1] / "models" / "panfmu_supply_vessel.py"
     # a module name of its own: PythonFMU imports the slave script by its name
     spec = importlib.util.spec_from_file_location("memory_table_vessel", script)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
-    vessel = module.SupplyVessel(instance_name="table", resources=".")
+    return module.SupplyVessel(instance_name=name, resources=".")
+
+
+def test_a_slave_left_on_the_thread_is_not_the_one_the_front_binds(fmus):
+    """A slave constructed on this thread before (alive, in the registry) must not lend its
+    table to the next FMU: the FMU's sets reach the FMU, not it."""
+    earlier = _vessel_slave("earlier")
+    before = {name: array.copy() for name, array in earlier.values.items()}
+    driven = _Driven(fmus["SupplyVessel"], "fronted")
+    try:
+        assert threading.get_ident() not in slave_module._CONSTRUCTED
+        inputs = _inputs(len(driven.inputs), seed=5)
+        driven.run(inputs, 0.1)
+        assert driven.fmu.getReal(driven.inputs) == inputs[-1].tolist()
+    finally:
+        driven.close()
+    for name, array in earlier.values.items():
+        np.testing.assert_array_equal(array, before[name])
+
+
+def test_memory_table_addresses_are_the_variables():
+    vessel = _vessel_slave("table")
     table = np.frombuffer(vessel.memory_table(), dtype=MEMORY_ENTRY)
     assert len(table) == max(vessel.vars) + 1
     kinds = {vr: int(table["kind"][vr]) for vr in vessel.vars}

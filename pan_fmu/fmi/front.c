@@ -28,7 +28,7 @@
  * 4. Exit. PythonFMU's binary frees a static twice when the process exits (see
  *    release_python_state()); the front keeps that from happening.
  * 5. Variables without Python. PythonFMU answers every fmi2Get/SetReal and Integer with a call
- *    into the Python slave (the GIL, lists of Python numbers, the slave's lookup): 5 to 10 us
+ *    into the Python slave (the GIL, lists of Python numbers, the slave's lookup), several us
  *    of a step that is often not much longer. Right after each fmi2Instantiate and fmi2Reset
  *    the front asks the slave where its variables live (pan_fmu.fmi.slave.claim_memory_table)
  *    and answers those calls from that table, in place, when every value reference of the call
@@ -473,17 +473,27 @@ static void release_python_state(void)
  * 5. variables without Python
  */
 
-/* The memory table of the slave PythonFMU has just constructed on this thread (after its
- * fmi2Instantiate or fmi2Reset returned), or none: any failure leaves every call to Python. */
-static void memory_bind(Front* front)
+static void memory_drop(Front* front)
 {
     free(front->memory);
     front->memory = NULL;
     front->memory_count = 0;
+}
+
+/* The memory table of the slave last constructed on this thread, taken from the slave module
+ * (pan_fmu.fmi.slave.claim_memory_table) if that module is imported, never importing it; any
+ * failure leaves every call to Python. Called right before PythonFMU's fmi2Instantiate or
+ * fmi2Reset (to take, and drop, what an earlier slave left) and right after it (the table of
+ * the slave it constructed). */
+static void memory_bind(Front* front)
+{
+    memory_drop(front);
     int (*ensure)(void) = (int (*)(void))dlsym(RTLD_DEFAULT, "PyGILState_Ensure");
     void (*release)(int) = (void (*)(int))dlsym(RTLD_DEFAULT, "PyGILState_Release");
-    void* (*import)(const char*) = (void* (*)(const char*))dlsym(RTLD_DEFAULT,
-                                                                 "PyImport_ImportModule");
+    void* (*sys_object)(const char*) = (void* (*)(const char*))dlsym(RTLD_DEFAULT,
+                                                                     "PySys_GetObject");
+    void* (*item)(void*, const char*) =
+        (void* (*)(void*, const char*))dlsym(RTLD_DEFAULT, "PyDict_GetItemString");
     void* (*attribute)(void*, const char*) =
         (void* (*)(void*, const char*))dlsym(RTLD_DEFAULT, "PyObject_GetAttrString");
     void* (*call)(void*, void*) = (void* (*)(void*, void*))dlsym(RTLD_DEFAULT,
@@ -492,10 +502,13 @@ static void memory_bind(Front* front)
         (int (*)(void*, char**, ssize_t*))dlsym(RTLD_DEFAULT, "PyBytes_AsStringAndSize");
     void (*decref)(void*) = (void (*)(void*))dlsym(RTLD_DEFAULT, "Py_DecRef");
     void (*clear)(void) = (void (*)(void))dlsym(RTLD_DEFAULT, "PyErr_Clear");
-    if (!ensure || !release || !import || !attribute || !call || !as_bytes || !decref || !clear)
+    int (*running)(void) = (int (*)(void))dlsym(RTLD_DEFAULT, "Py_IsInitialized");
+    if (!ensure || !release || !sys_object || !item || !attribute || !call || !as_bytes
+        || !decref || !clear || !running || !running())
         return;
     int gil = ensure();
-    void* module = import("pan_fmu.fmi.slave");
+    void* modules = sys_object("modules");                                   /* borrowed */
+    void* module = modules ? item(modules, "pan_fmu.fmi.slave") : NULL;      /* borrowed */
     void* claim = module ? attribute(module, "claim_memory_table") : NULL;
     void* table = claim ? call(claim, NULL) : NULL;
     char* data = NULL;
@@ -510,7 +523,6 @@ static void memory_bind(Front* front)
     }
     if (table) decref(table);
     if (claim) decref(claim);
-    if (module) decref(module);
     clear();
     release(gil);
 }
@@ -670,6 +682,8 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         }
     }
     pthread_mutex_lock(&load_lock);
+    memory_bind(front); /* takes what an earlier slave of this thread left, */
+    memory_drop(front); /* so that the table bound below is the new slave's */
     front->inner = inner(instanceName, fmuType, fmuGUID, location, &front->callbacks, visible,
                          fmi2True);
     release_python_state();
@@ -690,7 +704,7 @@ void fmi2FreeInstance(fmi2Component c)
     if (front == NULL) return;
     if (inner != NULL) inner(front->inner);
     remove_alias(front);
-    free(front->memory);
+    memory_drop(front);
     free(front);
 }
 
@@ -726,9 +740,8 @@ fmi2Status fmi2Reset(fmi2Component c)
     fmi2ResetTYPE* inner = INNER(fmi2Reset);
     if (front == NULL || inner == NULL) return fmi2Error;
     if (front->fatal) return refused(front, "fmi2Reset");
-    free(front->memory);
-    front->memory = NULL;
-    front->memory_count = 0;
+    memory_bind(front); /* as in fmi2Instantiate: drop what an earlier slave left */
+    memory_drop(front);
     front->worst = fmi2OK;
     fmi2Status status = merged(front, inner(C));
     if (status <= fmi2Warning) memory_bind(front);

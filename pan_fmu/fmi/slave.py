@@ -658,7 +658,8 @@ def claim_memory_table() -> bytes:
 
     The FMU's native front calls it right after PythonFMU's ``fmi2Instantiate`` (or
     ``fmi2Reset``) returned, on the same thread, to learn where the new instance keeps its
-    variables; empty bytes (every call then goes through Python) if there is none.
+    variables, and once right before, to take away what an earlier slave of the thread left;
+    empty bytes (every call then goes through Python) if there is none.
     """
     slave = _CONSTRUCTED.pop(threading.get_ident(), lambda: None)()
     return b"" if slave is None else slave.memory_table()
