@@ -16,9 +16,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fmpy import extract, read_model_description
+from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import FMU2Slave
+from test_fmus import Instance
 
 from pan_fmu.fmi import slave as slave_module
 from pan_fmu.fmi.slave import MEMORY_ENTRY, MEMORY_INTEGER, MEMORY_REAL, MEMORY_SETTABLE
@@ -38,25 +38,16 @@ def _without_front(fmu: Path, folder: Path) -> Path:
     return target
 
 
-class _Driven:
-    """One instance of an FMU, driven through FMPy's FMU2Slave."""
+class _Driven(Instance):
+    """An :class:`Instance`, initialised, that runs rows of inputs and reads every variable."""
 
     def __init__(self, fmu: Path, name: str):
-        md = read_model_description(str(fmu))
-        self.folder = extract(str(fmu))
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self.folder, instanceName=name,
-                             modelIdentifier=md.coSimulation.modelIdentifier)
-        self.variables = md.modelVariables
-        self.inputs = [v.valueReference for v in md.modelVariables if v.causality == "input"]
-        self.reals = [v.valueReference for v in md.modelVariables if v.type == "Real"]
-        self.integers = [v.valueReference for v in md.modelVariables if v.type == "Integer"]
-        self.fmu.instantiate()
+        super().__init__(fmu, name)
+        self.variables = self.md.modelVariables
+        self.inputs = [v.valueReference for v in self.variables if v.causality == "input"]
+        self.reals = [v.valueReference for v in self.variables if v.type == "Real"]
+        self.integers = [v.valueReference for v in self.variables if v.type == "Integer"]
         self.start()
-
-    def start(self) -> None:
-        self.fmu.setupExperiment(startTime=0.0)
-        self.fmu.enterInitializationMode()
-        self.fmu.exitInitializationMode()
 
     def run(self, inputs: np.ndarray, h: float) -> list[tuple[list[float], list[int]]]:
         seen = []
@@ -67,9 +58,8 @@ class _Driven:
         return seen
 
     def close(self) -> None:
-        self.fmu.terminate()
-        self.fmu.freeInstance()
-        shutil.rmtree(self.folder, ignore_errors=True)
+        super().close()
+        shutil.rmtree(self.unzip, ignore_errors=True)
 
 
 def _inputs(count: int, seed: int) -> np.ndarray:

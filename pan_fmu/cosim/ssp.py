@@ -170,6 +170,6 @@ def pack_ssp(system: System, path: str | Path) -> Path:
     with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
         zf.writestr("SystemStructure.ssd", document)
         for component in system.components:  # an FMU is a ZIP archive already: stored as it is,
-            # which unpacks in a sixth of the time of deflating it once more, for 2x the size
+            # no second layer of deflate to inflate when unpacked, for a larger archive
             zf.write(component.source, resource_name(component.name), zipfile.ZIP_STORED)
     return path

@@ -32,7 +32,7 @@
  *    of a step that is often not much longer. Right after each fmi2Instantiate and fmi2Reset
  *    the front asks the slave where its variables live (pan_fmu.fmi.slave.claim_memory_table)
  *    and answers those calls from that table, in place, when every value reference of the call
- *    has an entry; any other call goes to PythonFMU as before (see memory_get, memory_set).
+ *    has an entry; any other call goes to PythonFMU as before (see MEMORY_ACCESS).
  */
 
 #define _GNU_SOURCE
