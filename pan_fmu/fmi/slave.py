@@ -78,6 +78,8 @@ STATE_FORMAT = "pan-fmu-state/1"
 MEMORY_ENTRY = np.dtype([("address", "<u8"), ("kind", "<i8")])
 #: kinds of a memory table entry (bit flags): a float64 Real, an int64 Integer, settable
 MEMORY_REAL, MEMORY_INTEGER, MEMORY_SETTABLE = 1, 2, 4
+#: the kind of the elements of an array of each dtype the table serves
+_MEMORY_KINDS = {np.dtype(np.float64): MEMORY_REAL, np.dtype(np.int64): MEMORY_INTEGER}
 
 #: thread id -> the slave last constructed on that thread (see :func:`claim_memory_table`)
 _CONSTRUCTED: dict[int, weakref.ref] = {}
@@ -348,8 +350,7 @@ class BlockSlave(Fmi2Slave):
         """
         table = np.zeros(max(self.vars, default=-1) + 1, dtype=MEMORY_ENTRY)
         for vr, (flat, position) in self._element_of.items():
-            kind = {np.dtype(np.float64): MEMORY_REAL,
-                    np.dtype(np.int64): MEMORY_INTEGER}.get(flat.dtype, 0)
+            kind = _MEMORY_KINDS.get(flat.dtype, 0)
             if kind and flat.flags.c_contiguous and flat.flags.writeable:
                 settable = 0 if vr in self._fixed else MEMORY_SETTABLE
                 table[vr] = (flat.ctypes.data + position * flat.itemsize, kind | settable)
