@@ -163,7 +163,9 @@ class AllocatorSlave(BlockSlave):
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         done = super().do_step(current_time, step_size)
-        notices: list[tuple[float, str]] = getattr(self.block, "notices", [])
+        notices: list[tuple[float, str]] = getattr(self.block, "notices", ())
+        if not notices:
+            return done
         for t, message in notices:
             status = Fmi2Status.ok if message.startswith("y carries") else Fmi2Status.warning
             self.log(f"t = {t:g} s: {message}", status)

@@ -44,6 +44,7 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import json
+import math
 import threading
 import warnings
 import weakref
@@ -214,6 +215,11 @@ class BlockSlave(Fmi2Slave):
         self.output_names: list[str] = []
         self.block: Any = None
         self.last_finite: dict[str, Any] = {}
+        #: what every step reads and writes, in declaration order: per block input its array,
+        #: a flat view of it and whether it is a scalar; per output its array and whether it
+        #: is Real (checked for NaN and Inf)
+        self._step_inputs: list[tuple[str, np.ndarray, np.ndarray, bool]] = []
+        self._step_outputs: list[tuple[str, np.ndarray, bool]] = []
         self.start_time = 0.0
         self.grid_step: float | None = None
         #: True once initialisation has ended: the fixed parameters cannot change any more
@@ -260,8 +266,11 @@ class BlockSlave(Fmi2Slave):
         self, name: str, shape: tuple[int, ...], unit: Unit, description: Description
     ) -> None:
         """Declare a continuous Real input, start value 0 (u, v, y before the first step)."""
-        self._declare(name, np.zeros(shape), Fmi2Causality.input, Fmi2Variability.continuous,
-                      unit, description, None)
+        array = np.zeros(shape)
+        self._declare(name, array, Fmi2Causality.input, Fmi2Variability.continuous, unit,
+                      description, None)
+        if name in self.block_inputs:
+            self._step_inputs.append((name, array, array.reshape(-1), array.ndim == 0))
 
     def output(
         self,
@@ -292,6 +301,7 @@ class BlockSlave(Fmi2Slave):
         self._declare(name, array, Fmi2Causality.output, variability, unit, description,
                       Fmi2Initial.calculated)
         self.output_names.append(name)
+        self._step_outputs.append((name, array, not integer))
         self.output_dependencies[name] = depends_on
         self.initial_dependencies[name] = initial_from
 
@@ -406,7 +416,7 @@ class BlockSlave(Fmi2Slave):
         if self.block is None:
             self.log(f"t = {current_time:g} s: {self.failure}; outputs held", Fmi2Status.error)
             return True
-        inputs = {name: self._input_value(name, current_time) for name in self.block_inputs}
+        inputs = self._block_inputs(current_time)
         try:
             outputs = self.block.step(current_time, step_size, **inputs)
         except Exception as exc:  # the FMU boundary: report, never raise into the host
@@ -424,41 +434,53 @@ class BlockSlave(Fmi2Slave):
         self._write_outputs(outputs)
         return True
 
-    def _non_finite_outputs(self, outputs) -> list[str]:
-        """The elements of the block's Real outputs that are NaN or Inf."""
-        bad = []
-        for name in self.output_names:
-            if self.values[name].dtype.kind != "f":  # an Integer or Boolean output
-                continue
-            value = getattr(outputs, name)
-            if not isinstance(value, np.ndarray):
-                value = np.asarray(value, dtype=float)
-            if not all_finite(value.ravel()):
-                bad += _non_finite_elements(name, value)
-        return bad
+    def _block_inputs(self, t: float) -> dict[str, Any]:
+        """The block's inputs: a float for a scalar, a copy of an array; an input with a NaN
+        or Inf element as :meth:`_non_finite_input` hands it over."""
+        inputs = {}
+        for name, array, flat, scalar in self._step_inputs:
+            if scalar:
+                value = array.item()
+                finite = math.isfinite(value)
+            else:
+                finite = all_finite(flat)
+                value = array.copy() if finite else None
+            if finite:
+                self.last_finite[name] = value
+            else:
+                value = self._non_finite_input(name, t)
+            inputs[name] = value
+        return inputs
 
-    def _input_value(self, name: str, t: float) -> Any:
-        """The input as the block expects it, non-finite elements handled (see class doc)."""
+    def _non_finite_input(self, name: str, t: float) -> Any:
+        """An input with NaN or Inf elements, logged: as it is for a block that reports them
+        itself (``checks_inputs``), else each such element replaced by its last finite value."""
         value = self.values[name]
-        if all_finite(value.ravel()):  # the hot path
-            value = value.item() if value.ndim == 0 else value.copy()
-            self.last_finite[name] = value
-            return value
-        finite = np.isfinite(value)
         bad = _non_finite_elements(name, value)
         if self.checks_inputs:
             self.log(f"t = {t:g} s: non-finite input {', '.join(bad)}", Fmi2Status.warning)
         else:
             held = np.broadcast_to(self.last_finite.get(name, 0.0), value.shape)
-            value = np.where(finite, value, held)
+            value = np.where(np.isfinite(value), value, held)
             self.log(f"t = {t:g} s: non-finite input {', '.join(bad)} replaced by its last "
                      "finite value", Fmi2Status.warning)
         return value.item() if value.ndim == 0 else value.copy()
 
+    def _non_finite_outputs(self, outputs) -> list[str]:
+        """The elements of the block's Real outputs that are NaN or Inf."""
+        bad = []
+        for name, _, real in self._step_outputs:
+            if real:
+                value = getattr(outputs, name)
+                value = value.ravel() if isinstance(value, np.ndarray) else np.ravel(value)
+                if not all_finite(value):
+                    bad += _non_finite_elements(name, value.reshape(self.values[name].shape))
+        return bad
+
     def _write_outputs(self, outputs) -> None:
         """Copy the block's output tuple (fields named as the outputs) into the variables."""
-        for name in self.output_names:
-            self.values[name][...] = getattr(outputs, name)
+        for name, array, _ in self._step_outputs:
+            array[...] = getattr(outputs, name)
 
     # --- FMU state ------------------------------------------------------------------------------
 
@@ -532,14 +554,14 @@ class BlockSlave(Fmi2Slave):
         Hosts count time differently: ``t0 + k h`` (our master), ``t += h`` (Ecos), integer
         nanoseconds (libcosim, whose h then varies in the last bits). The blocks see one time.
         """
-        if self.grid_step is None:
-            self.grid_step = h
         h0 = self.grid_step
-        if not (h0 > 0.0 and abs(h - h0) <= 1e-6 * h0):
+        if h0 is None:
+            h0 = self.grid_step = h
+        tol = 1e-6 * h0
+        if not (h0 > 0.0 and abs(h - h0) <= tol):
             return t, h
-        k = round((t - self.start_time) / h0)
-        on_grid = self.start_time + k * h0
-        return (on_grid, h0) if abs(on_grid - t) <= 1e-6 * h0 else (t, h)
+        on_grid = self.start_time + round((t - self.start_time) / h0) * h0
+        return (on_grid, h0) if abs(on_grid - t) <= tol else (t, h)
 
     def _known(self, call: str, vrs: list[int], kind: type) -> list[bool]:
         """Which value references are variables of ``kind``; an error log names the others."""
