@@ -1,7 +1,11 @@
 """The master algorithm on small PythonFMU test FMUs (built once per session, run by FMPy).
 
 The FMUs (``tests/cosim_fmus``): ``Integrator`` x(t+h) = x(t) + k h u(t); ``Gain`` sampled,
-y(t+h) = g u(t); ``Feedthrough`` y = g u at every instant (declared in its ModelStructure).
+y(t+h) = g u(t); ``Feedthrough`` y = g u at every instant (declared in its ModelStructure);
+``Counter``, an Integer and a Boolean output.
+
+The tests of the stepping (results, failures, interrupts) run each with both of the master's
+step loops (the ``steps`` fixture): the compiled stepper and the Python loop.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ from pan_fmu.cosim import (
     pack_ssp,
     read_ssp,
     simulate,
+    stepper,
 )
 from pan_fmu.cosim.archive import check_members, unpacked
 
@@ -42,8 +47,22 @@ def fmus(tmp_path_factory) -> dict[str, Path]:
     return {
         name: FmuBuilder.build_FMU(SOURCES / f"{name}.py", dest=folder,
                                    project_files=[SOURCES / "_structure.py"])
-        for name in ("Integrator", "Gain", "Feedthrough")
+        for name in ("Integrator", "Gain", "Feedthrough", "Counter")
     }
+
+
+@pytest.fixture(params=["compiled", "python"])
+def steps(request, monkeypatch) -> str:
+    """Each of the master's step loops: the compiled stepper (``pan_fmu.cosim.stepper``,
+    compiled here), and the Python loop that runs where it cannot be compiled."""
+    stepper.library.cache_clear()
+    if request.param == "python":
+        monkeypatch.setenv(stepper.ENVIRONMENT, "0")
+        assert stepper.library() is None
+    else:
+        assert stepper.library() is not None
+    yield request.param
+    stepper.library.cache_clear()
 
 
 def loop(fmus, x0=2.0, g=-0.5, fail_time=1e30, stop=1.0, interrupt_time=1e30) -> System:
@@ -80,7 +99,7 @@ def reference_loop(x0, g, steps, gauss_seidel):
 
 
 @pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
-def test_loop_follows_the_recurrence_of_its_algorithm(fmus, algorithm):
+def test_loop_follows_the_recurrence_of_its_algorithm(fmus, steps, algorithm):
     result = simulate(loop(fmus), algorithm=algorithm)
     x, y = reference_loop(2.0, -0.5, 10, algorithm == "gauss-seidel")
     assert result.dtype.names == ("time", "integ.x", "gain.y")
@@ -89,7 +108,7 @@ def test_loop_follows_the_recurrence_of_its_algorithm(fmus, algorithm):
     np.testing.assert_allclose(result["gain.y"], y, rtol=0, atol=1e-15)
 
 
-def test_jacobi_delays_each_link_by_one_step(fmus):
+def test_jacobi_delays_each_link_by_one_step(fmus, steps):
     jacobi = simulate(chain(fmus), algorithm="jacobi")
     seidel = simulate(chain(fmus), algorithm="gauss-seidel")
     np.testing.assert_array_equal(jacobi["ramp.x"], seidel["ramp.x"])
@@ -100,9 +119,26 @@ def test_jacobi_delays_each_link_by_one_step(fmus):
     np.testing.assert_array_equal(jacobi["g2.y"][:2], [0.0, 0.0])
 
 
-def test_gauss_seidel_orders_feedthrough_from_the_graph(fmus):
+def test_gauss_seidel_orders_feedthrough_from_the_graph(fmus, steps):
     result = simulate(chain(fmus, "Feedthrough", reverse=True), algorithm="gauss-seidel")
     np.testing.assert_allclose(result["g2.y"], -6.0 * result["ramp.x"], atol=1e-14)
+
+
+@pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
+def test_discrete_outputs_are_recorded_with_their_types(fmus, steps, algorithm):
+    system = System(
+        "count",
+        (Component("ramp", fmus["Integrator"], {"u": 1.0, "x0": -0.25}),
+         Component("counter", fmus["Counter"])),
+        (Connection("ramp", "x", "counter", "u"),), stop_time=1.0, step_size=H,
+    )
+    result = simulate(system, algorithm=algorithm)
+    assert result.dtype["counter.steps"] == np.int32 and result.dtype["counter.odd"] == np.bool_
+    np.testing.assert_array_equal(result["counter.steps"], np.arange(11))
+    np.testing.assert_array_equal(result["counter.odd"], np.arange(11) % 2 == 1)
+    # the ramp crosses 0 in its third step: Gauss-Seidel's counter sees x of the step's end
+    seen = result["ramp.x"][1:] if algorithm == "gauss-seidel" else result["ramp.x"][:-1]
+    np.testing.assert_array_equal(result["counter.sign"][1:], np.sign(seen))
 
 
 def test_direct_feedthrough_loop_is_named(fmus):
@@ -117,7 +153,7 @@ def test_direct_feedthrough_loop_is_named(fmus):
     assert len(simulate(system, algorithm="jacobi")) == 11
 
 
-def test_failing_fmu_names_itself_the_call_and_the_time_and_keeps_the_rows(fmus):
+def test_failing_fmu_names_itself_the_call_and_the_time_and_keeps_the_rows(fmus, steps):
     with pytest.raises(CosimError) as caught:
         simulate(loop(fmus, fail_time=0.45))
     error = caught.value
@@ -163,7 +199,8 @@ def test_no_fmi_call_after_fmi2fatal(fmus, monkeypatch):
     assert functions["gain"][-1] == "fmi2FreeInstance"
 
 
-def test_failing_run_writes_its_rows_and_ctrl_c_inside_an_fmu_is_an_interrupt(fmus, tmp_path,
+def test_failing_run_writes_its_rows_and_ctrl_c_inside_an_fmu_is_an_interrupt(fmus, steps,
+                                                                            tmp_path,
                                                                             capsys):
     """The guard of the commands: a failing FMU is status 1 with the rows recorded until then
     in the CSV; SIGINT that lands inside an FMU's Python code (a failing fmi2DoStep) is

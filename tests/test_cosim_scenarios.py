@@ -14,7 +14,7 @@ import pytest
 
 from pan_fmu.build import build_all
 from pan_fmu.control.scalar import ScalarController
-from pan_fmu.cosim import read_ssp, simulate
+from pan_fmu.cosim import read_ssp, simulate, stepper
 from pan_fmu.cosim.archive import unpacked
 from pan_fmu.cosim.libcosim import simulate_libcosim
 from pan_fmu.cosim.scenario_systems import pack_scenarios
@@ -159,6 +159,23 @@ def test_vessel_archive_carries_the_scenario_defaults(archives):
 def test_cosimulation_reproduces_the_in_process_loop(runs, scenario, algorithm):
     assert_same(runs["ours", algorithm, scenario, False],
                 simulate_loop(scenario, "pan", algorithm=algorithm, stop_time=STOP[scenario]))
+
+
+@pytest.mark.parametrize("scenario", ["scalar", "vessel"])
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_the_python_step_loop_gives_the_bits_of_the_compiled_stepper(runs, archives, scenario,
+                                                                      algorithm, monkeypatch):
+    assert stepper.library() is not None  # the shared runs were made by the compiled stepper
+    compiled = runs["ours", algorithm, scenario, False]
+    with monkeypatch.context() as patch:
+        patch.setenv(stepper.ENVIRONMENT, "0")
+        stepper.library.cache_clear()
+        python = simulate(archives[f"{algorithm}/{scenario}"], STOP[scenario],
+                          algorithm=algorithm)
+    stepper.library.cache_clear()
+    assert python.dtype == compiled.dtype
+    for name in compiled.dtype.names:
+        np.testing.assert_array_equal(python[name], compiled[name], err_msg=name)
 
 
 @pytest.mark.parametrize("scenario", ["scalar", "vessel"])

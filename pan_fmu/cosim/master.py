@@ -43,7 +43,7 @@ from fmpy.fmi2 import (
 from fmpy.logging import addLoggerProxy
 from lxml import etree
 
-from pan_fmu.cosim import archive
+from pan_fmu.cosim import archive, stepper
 from pan_fmu.cosim.recorder import Recorder
 from pan_fmu.cosim.schedule import Dependencies, gauss_seidel_order
 from pan_fmu.cosim.system import Component, System, read_ssp
@@ -53,6 +53,8 @@ ALGORITHMS = ("jacobi", "gauss-seidel")
 #: most communication steps of one run (the record holds every one of them in memory)
 MAX_STEPS = 1_000_000
 _LOG_LINES = 5
+#: communication steps per call of the native stepper (signals are handled between calls)
+_CHUNK = 1000
 _WARNING, _ERROR, _FATAL = 1, 3, 4  # fmi2Warning, fmi2Error, fmi2Fatal
 #: the last log messages of each FMU instance, by instance name
 _LOGS: dict[str, deque[str]] = {}
@@ -457,30 +459,60 @@ def _run(system: System, stop_time, step_size, algorithm, record) -> np.ndarray:
                                        {n: s.dependencies for n, s in slaves.items()})
             order = [slaves[n] for n in names]
         recorder = Recorder(count + 1, len(bus.values), len(bus.discrete), bus.fields)
-        slave, time = order[0], t0
+        gauss_seidel = algorithm == "gauss-seidel"
+        slave = order[0]
         try:
             for _sweep in order:  # propagates start values through direct feedthrough too
                 for slave in order:
                     slave.set_inputs(bus.values)
                     slave.get_outputs(bus.values, bus.discrete)
             recorder.record(t0, bus.values, bus.discrete)
-            for k in range(count):
-                time = t0 + k * h
-                if algorithm == "jacobi":
-                    for slave in order:
-                        slave.set_inputs(bus.values)
-                        slave.step(time, h)
-                    for slave in order:
-                        slave.get_outputs(bus.values, bus.discrete)
-                else:
-                    for slave in order:
-                        slave.set_inputs(bus.values)
-                        slave.step(time, h)
-                        slave.get_outputs(bus.values, bus.discrete)
-                recorder.record(t0 + (k + 1) * h, bus.values, bus.discrete)
         except Exception as error:
-            raise _failure(slave, time, error, recorder.result()) from error
+            raise _failure(slave, t0, error, recorder.result()) from error
+        native = stepper.library()
+        if native is None:
+            _python_steps(order, bus, recorder, gauss_seidel, t0, h, count)
+        else:
+            _native_steps(native, order, bus, recorder, gauss_seidel, t0, h, count)
         return recorder.result()
+
+
+def _python_steps(order, bus, recorder, gauss_seidel, t0, h, count) -> None:
+    """The communication steps 0 .. count - 1, each recorded; a failing call raises the
+    :class:`CosimError` of :func:`_failure`."""
+    slave, time = order[0], t0
+    try:
+        for k in range(count):
+            time = t0 + k * h
+            for slave in order:
+                slave.set_inputs(bus.values)
+                slave.step(time, h)
+                if gauss_seidel:
+                    slave.get_outputs(bus.values, bus.discrete)
+            if not gauss_seidel:
+                for slave in order:
+                    slave.get_outputs(bus.values, bus.discrete)
+            recorder.record(t0 + (k + 1) * h, bus.values, bus.discrete)
+    except Exception as error:
+        raise _failure(slave, time, error, recorder.result()) from error
+
+
+def _native_steps(native, order, bus, recorder, gauss_seidel, t0, h, count) -> None:
+    """:func:`_python_steps` made by the compiled stepper, :data:`_CHUNK` steps per call."""
+    steps = stepper.NativeSteps(native.pan_cosim_steps, order, bus, recorder, gauss_seidel, t0,
+                                h)
+    for first in range(0, count, _CHUNK):
+        last = min(first + _CHUNK, count)
+        failure = steps.run(first, last)
+        if failure is None:
+            recorder.filled(last + 1)
+            continue
+        k, member, call, status = failure
+        recorder.filled(k + 1)
+        slave = order[member]
+        slave.call = call
+        error = FMICallException(function=call, status=status)
+        raise _failure(slave, t0 + k * h, error, recorder.result()) from error
 
 
 def _open(component: Component, start_time: float, stack: ExitStack) -> _Slave:

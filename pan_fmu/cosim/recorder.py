@@ -53,6 +53,11 @@ class Recorder:
         self.discretes[self.count] = discretes
         self.count += 1
 
+    def filled(self, count: int) -> None:
+        """The first ``count`` rows are recorded: written in place into ``times``, ``reals``
+        and ``discretes`` (by the compiled stepper of :mod:`pan_fmu.cosim.stepper`)."""
+        self.count = count
+
     def result(self) -> np.ndarray:
         """The rows recorded so far, as a structured array (``time`` first)."""
         dtype = [("time", np.float64)] + [(name, _DTYPES[kind]) for name, kind, _ in self.fields]
