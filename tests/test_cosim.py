@@ -141,6 +141,22 @@ def test_discrete_outputs_are_recorded_with_their_types(fmus, steps, algorithm):
     np.testing.assert_array_equal(result["counter.sign"][1:], np.sign(seen))
 
 
+def test_without_a_c_compiler_the_master_steps_in_python(fmus, monkeypatch, tmp_path):
+    """No ``cc`` on the PATH and no stepper compiled before: the Python loop, same results."""
+    compiled = simulate(loop(fmus), algorithm="gauss-seidel")
+    monkeypatch.setenv("PATH", str(tmp_path))
+    monkeypatch.setattr(stepper, "_folders", lambda: (tmp_path / "cache",))
+    stepper.library.cache_clear()
+    try:
+        assert stepper.library() is None
+        python = simulate(loop(fmus), algorithm="gauss-seidel")
+    finally:
+        stepper.library.cache_clear()
+    assert not (tmp_path / "cache").exists() or not any((tmp_path / "cache").glob("*.so"))
+    for name in compiled.dtype.names:
+        np.testing.assert_array_equal(python[name], compiled[name])
+
+
 def test_direct_feedthrough_loop_is_named(fmus):
     system = System(
         "algebraic",

@@ -142,7 +142,7 @@ class AdaptiveAllocator:
             self.estimator.update(self.history[0], y, psi)
         w_hat = self.estimator.w  # a copy of the estimate
         s_hat = self.estimator.positions
-        if s_hat.any():  # the stuck actuators' force is given: allocate the rest
+        if any(s_hat.tolist()):  # the stuck actuators' force is given: allocate the rest
             v = np.asarray(v, dtype=float) - self.allocator.B @ s_hat
         result = self.allocator.allocate(v, w_hat)
         u = result.u

@@ -73,7 +73,7 @@ class _Buses(ctypes.Structure):
 def _compile(folder: Path) -> Path:
     """``stepper.c`` compiled into ``folder`` (kept there: named after the source's and the
     command's hash, written under a temporary name and renamed, so that processes compiling
-    at once never load half a file)."""
+    at once never load half a file; the library of an earlier source is removed)."""
     import fmpy
 
     headers = Path(fmpy.__file__).parent / "c-code"
@@ -90,7 +90,15 @@ def _compile(folder: Path) -> Path:
             partial.replace(target)
         finally:
             partial.unlink(missing_ok=True)
+        for stale in folder.glob("stepper-*.so"):  # of an earlier source
+            if stale != target:
+                stale.unlink(missing_ok=True)
     return target
+
+
+def _folders() -> tuple[Path, ...]:
+    """Where the compiled stepper is kept, in the order tried."""
+    return (SOURCE.parent / "__pycache__", Path(tempfile.gettempdir()) / f"pan_fmu-{os.getuid()}")
 
 
 @functools.cache
@@ -98,9 +106,7 @@ def library() -> ctypes.CDLL | None:
     """The compiled stepper, compiled on first use; None where it cannot be (module doc)."""
     if os.environ.get(ENVIRONMENT) == "0" or not sys.platform.startswith(("linux", "darwin")):
         return None
-    folders = (SOURCE.parent / "__pycache__",
-               Path(tempfile.gettempdir()) / f"pan_fmu-{os.getuid()}")
-    for folder in folders:
+    for folder in _folders():
         try:
             lib = ctypes.CDLL(str(_compile(folder)))
         except (OSError, subprocess.CalledProcessError, ImportError):
