@@ -120,6 +120,9 @@ def test_core_install_allocates_builds_and_cosimulates(tmp_path):
     assert "Traceback" not in ran.stderr
     result = read_csv(out / "result.csv")
     assert result["time"][-1] == pytest.approx(5.0)
+    # the master's steps ran compiled: the wheel carries stepper.c, compiled beside it
+    steppers = list((Path(facts["package"]).parent / "cosim" / "__pycache__").glob("stepper-*.so"))
+    assert len(steppers) == 1, steppers
     assert (out / "report.md").is_file()
     assert list(out.glob("*.png"))  # matplotlib comes with python-control
 
