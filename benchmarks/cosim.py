@@ -2,7 +2,8 @@
 
 Engines, on the same ``.ssp`` archive of ``pan-fmu build`` (or one built on the fly):
 
-* ``ours``: :func:`pan_fmu.cosim.simulate`, Jacobi and Gauss-Seidel;
+* ``ours``: :func:`pan_fmu.cosim.simulate`, Jacobi and Gauss-Seidel; ``ours-py``, the same
+  with its steps in Python (``PAN_FMU_NATIVE_MASTER=0``: as where no C compiler is found);
 * ``libcosim``: :func:`pan_fmu.cosim.libcosim.simulate_libcosim` (Jacobi, its fixed-step
   algorithm, a time-series observer on every output);
 * ``fmpy``: ``fmpy.ssp.simulation.simulate_ssp`` (Jacobi-like, connectors started at 0, the
@@ -26,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import multiprocessing
+import os
 import statistics
 import sys
 import tempfile
@@ -60,8 +62,10 @@ def _timed(engine: str, ssp: str, scenario: str, stop: float,
     teardown.guard()  # the worker ends before PythonFMU's native teardown (pan_fmu.fmi.teardown)
     teardown.set_exit_status(0)
     _warm()
+    if engine == "ours-py":
+        os.environ["PAN_FMU_NATIVE_MASTER"] = "0"  # read on the master's first run
     start, cpu = time.perf_counter(), time.process_time()
-    if engine == "ours":
+    if engine in ("ours", "ours-py"):
         from pan_fmu.cosim import simulate
 
         simulate(ssp, stop_time=stop, algorithm=algorithm)
@@ -109,7 +113,8 @@ def _archives(build: Path) -> dict[str, Path]:
     return {p.stem: p for p in pack_scenarios(folder / "fmus", folder)}
 
 
-ENGINES = [("ours", "jacobi"), ("ours", "gauss-seidel"), ("libcosim", "jacobi"),
+ENGINES = [("ours", "jacobi"), ("ours", "gauss-seidel"), ("ours-py", "gauss-seidel"),
+           ("libcosim", "jacobi"),
            ("fmpy", "jacobi"), ("loop", "jacobi"), ("loop", "gauss-seidel")]
 
 

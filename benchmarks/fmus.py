@@ -162,7 +162,8 @@ def main() -> None:
     print(f"\nAllocator_n3m6 in a fresh host (FMPy, no pan_fmu imported): median {fresh_med:.1f} "
           f"us (setReal {set_med:.1f}, doStep {step_med:.1f}, getReal {get_med:.1f}), p99 "
           f"{fresh_p99:.1f} us; PAN allocate with a fixed w here: {pan:.1f} us; "
-          f"ratio {fresh_med / pan:.1f} (goal <= 8)")
+          f"ratio {fresh_med / pan:.1f} (goal <= 8); doStep alone {step_med / pan:.1f}, FMPy's "
+          f"setReal and getReal {(set_med + get_med) / pan:.1f}")
 
 
 if __name__ == "__main__":
