@@ -499,8 +499,7 @@ def _python_steps(order, bus, recorder, gauss_seidel, t0, h, count) -> None:
 
 def _native_steps(native, order, bus, recorder, gauss_seidel, t0, h, count) -> None:
     """:func:`_python_steps` made by the compiled stepper, :data:`_CHUNK` steps per call."""
-    steps = stepper.NativeSteps(native.pan_cosim_steps, order, bus, recorder, gauss_seidel, t0,
-                                h)
+    steps = stepper.NativeSteps(native, order, bus, recorder, gauss_seidel, t0, h)
     for first in range(0, count, _CHUNK):
         last = min(first + _CHUNK, count)
         failure = steps.run(first, last)

@@ -137,6 +137,8 @@ class NativeSteps:
 
     Parameters
     ----------
+    library : ctypes.CDLL
+        The compiled stepper (:func:`library`).
     order : sequence of pan_fmu.cosim.master._Slave
         The FMUs, bound to their buffers, in the order of the master's sweep.
     bus : pan_fmu.cosim.master._Bus
@@ -149,9 +151,9 @@ class NativeSteps:
         Start time and communication step (s).
     """
 
-    def __init__(self, function, order: Sequence, bus, recorder, gauss_seidel: bool, t0: float,
-                 h: float):
-        self._function = function
+    def __init__(self, library: ctypes.CDLL, order: Sequence, bus, recorder, gauss_seidel: bool,
+                 t0: float, h: float):
+        self._function = library.pan_cosim_steps
         self._members = (_Member * len(order))(*(self._member(slave) for slave in order))
         self._buses = _Buses(_address(bus.values), _address(bus.discrete), bus.values.size,
                              bus.discrete.size, _address(recorder.times),
