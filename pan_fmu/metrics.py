@@ -34,6 +34,8 @@ __all__ = [
     "recovery_times",
     "fault_peaks",
     "identification_times",
+    "faulty_actuators",
+    "actuator_identification_times",
     "twin_deviation",
     "FaultEffect",
     "fault_effects",
@@ -159,10 +161,17 @@ def fault_truth(faults, time: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     segments = np.searchsorted(faults.times, time, side="right") - 1
     for k in np.unique(segments[segments >= 0]):
         rows = segments == k
-        stuck = faults.stuck_table[k]
-        w[rows] = np.where(stuck, 0.0, faults.w_table[k])
-        s[rows] = np.where(stuck, faults.w_table[k] * faults.stuck_value_table[k], 0.0)
+        w[rows], s[rows] = _segment_truth(faults, k)
     return w, s
+
+
+def _segment_truth(faults, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """w and s of :func:`fault_truth` from ``faults.times[k]`` on (k = -1: before the first)."""
+    if k < 0:
+        return np.ones(faults.m), np.zeros(faults.m)
+    stuck = faults.stuck_table[k]
+    return (np.where(stuck, 0.0, faults.w_table[k]),
+            np.where(stuck, faults.w_table[k] * faults.stuck_value_table[k], 0.0))
 
 
 def estimation_error(result: np.ndarray, faults=None, position_scale: float = 1.0) -> np.ndarray:
@@ -174,14 +183,18 @@ def estimation_error(result: np.ndarray, faults=None, position_scale: float = 1.
     ``allocator.s_hat[j]`` the error is also max_j |s_hat_j - s_j| / ``position_scale`` (the
     position in units of the bound: the same tolerance then reads as a fraction of it).
     """
-    w_hat = columns(result, "allocator.w_hat")
     if faults is None:
-        return np.abs(w_hat - columns(result, "plant.w")).max(axis=1)
+        return np.abs(columns(result, "allocator.w_hat") - columns(result, "plant.w")).max(axis=1)
+    return _actuator_errors(result, faults, position_scale).max(axis=1)
+
+
+def _actuator_errors(result: np.ndarray, faults, position_scale: float) -> np.ndarray:
+    """max(|w_hat_j - w_j|, |s_hat_j - s_j| / position_scale) of every row and actuator, the
+    truth of :func:`fault_truth` (the positions only where the result has ``s_hat``)."""
     w, s = fault_truth(faults, np.asarray(result["time"], dtype=float))
-    error = np.abs(w_hat - w).max(axis=1)
+    error = np.abs(columns(result, "allocator.w_hat") - w)
     if "allocator.s_hat[1]" in (result.dtype.names or ()):
-        position = np.abs(columns(result, "allocator.s_hat") - s).max(axis=1) / position_scale
-        error = np.maximum(error, position)
+        error = np.maximum(error, np.abs(columns(result, "allocator.s_hat") - s) / position_scale)
     return error
 
 
@@ -257,6 +270,89 @@ def identification_times(result, fault_times, tol: float, faults=None,
     stop = float(time[-1]) + 1.0
     spans = _windows(fault_times, fault_times, stop)
     return [settle_time(time, error, a, b, tol) for a, b in spans]
+
+
+def faulty_actuators(faults, k: int) -> np.ndarray:
+    """The actuators (0-based) whose truth (:func:`fault_truth`) changes at ``faults.times[k]``.
+
+    Examples
+    --------
+    >>> from pan_fmu.plants.faults import FaultEvent, FaultSchedule
+    >>> two = FaultSchedule.from_events(3, [FaultEvent(1.0, 2, 0.5), FaultEvent(4.0, 0, 1.0, 0.2)])
+    >>> faulty_actuators(two, 0).tolist(), faulty_actuators(two, 1).tolist()
+    ([2], [0])
+    """
+    (w0, s0), (w1, s1) = _segment_truth(faults, k - 1), _segment_truth(faults, k)
+    return np.flatnonzero((w0 != w1) | (s0 != s1))
+
+
+def actuator_identification_times(result, fault_times, tol: float, faults,
+                                  position_scale: float = 1.0) -> list[dict[int, float]]:
+    """Per fault: for each actuator it strikes, the time until that actuator's own estimates
+    are within ``tol`` of its truth for good, until the next fault.
+
+    :func:`identification_times` waits for every estimate of the run, this one for the faulty
+    actuator's alone: |w_hat_j - w_j| <= tol and |s_hat_j - s_j| / ``position_scale`` <= tol,
+    the truth of :func:`fault_truth` (a stuck actuator: w_hat_j near 0 and s_hat_j near its
+    position w_j s_j; the positions only where the result has ``allocator.s_hat[j]``). A fault
+    whose actuator is not identified before the next fault is never identified (``inf``), as
+    in :func:`settle_time`.
+
+    Parameters
+    ----------
+    result : structured ndarray
+        The run, with ``allocator.w_hat[j]`` (and ``allocator.s_hat[j]``).
+    fault_times : array_like
+        The onsets of the faults within the run, the first rows of ``faults.times``
+        (:func:`faults_within`).
+    tol : float
+        The identification tolerance.
+    faults : FaultSchedule
+        The run's schedule.
+    position_scale : float, optional
+        The unit of the position errors (the largest bound).
+
+    Returns
+    -------
+    list of dict
+        Per fault, actuator (0-based, :func:`faulty_actuators`) -> time (s).
+
+    Raises
+    ------
+    ValueError
+        If a fault time is not one of the schedule's times.
+
+    Examples
+    --------
+    Actuator 1 stuck at 0.3 at 1 s: its w_hat is 0 from 3 s and its s_hat 0.3 from 4 s, while
+    actuator 2's w_hat, healthy, sits at 0.5 until a second fault at 6 s.
+
+    >>> from pan_fmu.plants.faults import FaultEvent, FaultSchedule
+    >>> faults = FaultSchedule.from_events(2, [FaultEvent(1.0, 0, 1.0, stuck_at=0.3),
+    ...                                        FaultEvent(6.0, 1, 0.5)])
+    >>> names = ["time", "allocator.w_hat[1]", "allocator.w_hat[2]", "allocator.s_hat[1]",
+    ...          "allocator.s_hat[2]"]
+    >>> r = np.zeros(9, dtype=[(name, float) for name in names])
+    >>> r["time"] = np.arange(9.0)
+    >>> r["allocator.w_hat[1]"] = np.where(r["time"] < 3.0, 1.0, 0.0)
+    >>> r["allocator.w_hat[2]"] = np.where(r["time"] < 2.0, 1.0, 0.5)
+    >>> r["allocator.s_hat[1]"] = np.where(r["time"] < 4.0, 0.0, 0.3)
+    >>> actuator_identification_times(r, [1.0, 6.0], 0.1, faults)
+    [{0: 3.0}, {1: 0.0}]
+    >>> identification_times(r, [1.0, 6.0], 0.1, faults)
+    [inf, 0.0]
+    """
+    time = result["time"]
+    error = _actuator_errors(result, faults, position_scale)
+    stop = float(time[-1]) + 1.0
+    fault_times = np.asarray(fault_times, dtype=float)
+    if not np.isin(fault_times, faults.times).all():
+        raise ValueError(f"fault_times must be times of faults ({faults.times.tolist()}), got "
+                         f"{fault_times.tolist()}")
+    rows = np.searchsorted(faults.times, fault_times)
+    return [{int(j): settle_time(time, error[:, j], a, b, tol)
+             for j in faulty_actuators(faults, k)}
+            for k, (a, b) in zip(rows, _windows(fault_times, fault_times, stop), strict=True)]
 
 
 def twin_deviation(result: np.ndarray, twin: np.ndarray, fields) -> np.ndarray:
@@ -379,9 +475,11 @@ def summarize(result: np.ndarray, scenario, twin: np.ndarray | None = None) -> d
     fault-free ``twin``, ``deviation peak <k>``, ``deviation iae <k>`` and ``deviation back <k>
     (s)`` (:func:`fault_effects`, tolerance ``scenario.deviation_tol``); always ``tracking peak
     <k>`` and ``tracking back <k> (s)`` (the tracking error |y - r| in the window up to the next
-    event: this includes the set-point approach, it is not the fault's effect) and
-    ``identified <k> (s)``; then ``violations``, ``max excess``, ``alloc err rms``,
-    ``alloc err max``, ``w err final``.
+    event: this includes the set-point approach, it is not the fault's effect),
+    ``identified <k> (s)`` (every estimate of the run, :func:`identification_times`) and
+    ``actuator identified <k> (s)`` (the estimates of the actuators the fault strikes, the
+    slowest of them, :func:`actuator_identification_times`); then ``violations``, ``max
+    excess``, ``alloc err rms``, ``alloc err max``, ``w err final``.
 
     A fault is within the run if it strikes before the last row: a fault at or after the stop
     time has no output after it, nothing recovered or identified (it is left out, not
@@ -406,10 +504,13 @@ def summarize(result: np.ndarray, scenario, twin: np.ndarray | None = None) -> d
     scale = max(abs(float(np.min(scenario.umin))), abs(float(np.max(scenario.umax))))
     identified = identification_times(result, faults, scenario.identification_tol,
                                       scenario.faults, scale)
+    own = actuator_identification_times(result, faults, scenario.identification_tol,
+                                        scenario.faults, scale)
     peaks = fault_peaks(result, tracked, faults, events)
     effects = (fault_effects(result["time"], twin_deviation(result, twin, tracked), faults,
                              scenario.deviation_tol) if twin is not None else None)
-    for k, (rec, ident, peak) in enumerate(zip(recovery, identified, peaks, strict=True), 1):
+    for k, (rec, ident, times, peak) in enumerate(zip(recovery, identified, own, peaks,
+                                                      strict=True), 1):
         if effects is not None:
             effect = effects[k - 1]
             out[f"deviation peak {k}"] = effect.peak
@@ -418,6 +519,7 @@ def summarize(result: np.ndarray, scenario, twin: np.ndarray | None = None) -> d
         out[f"tracking peak {k}"] = peak
         out[f"tracking back {k} (s)"] = rec
         out[f"identified {k} (s)"] = ident
+        out[f"actuator identified {k} (s)"] = max(times.values(), default=0.0)
     count, excess = bound_violations(result, scenario.umin, scenario.umax)
     error = allocation_error(result, scenario.B_matrix)
     out.update(

@@ -7,6 +7,7 @@ import pytest
 
 from pan_fmu.campaign.measures import metric_names, run_metrics
 from pan_fmu.metrics import (
+    actuator_identification_times,
     allocation_error,
     bound_violations,
     columns,
@@ -18,6 +19,7 @@ from pan_fmu.metrics import (
     tracking_iae,
     twin_deviation,
 )
+from pan_fmu.plants.faults import FaultEvent, FaultSchedule
 from pan_fmu.scenarios import ScalarScenario
 
 
@@ -65,6 +67,42 @@ def test_identification_and_peaks_per_fault():
     assert fault_peaks(result, {"plant.x": lambda t: 0.0}, [2.0, 6.0], [2.0, 6.0]) == [0.7, 0.0]
 
 
+def _stuck_then_lost(s_hat_1, w_hat_1=lambda t: np.where(t < 4.0, 1.0, 0.0)):
+    """Actuator 1 stuck at 0.3 (effectiveness 0.5: position 0.15) at 2 s, actuator 2 lost to
+    0.5 at 7 s; actuator 2's w_hat, healthy until 7 s, sits at 0.8 from 3 s: the run's
+    estimates as a whole are never within 0.1 before the second fault."""
+    faults = FaultSchedule.from_events(2, [FaultEvent(2.0, 0, 0.5, stuck_at=0.3),
+                                           FaultEvent(7.0, 1, 0.5)])
+    result = _result(**{"allocator.w_hat[1]": w_hat_1, "allocator.s_hat[1]": s_hat_1,
+                        "allocator.w_hat[2]": lambda t: np.where(t < 3.0, 1.0, 0.55),
+                        "allocator.s_hat[2]": 0.0})
+    return result, faults
+
+
+def test_a_stuck_actuator_is_identified_by_its_own_estimates_before_a_second_fault():
+    """Its w_hat at 0 from 4 s and its s_hat at the position w s = 0.15 from 5 s: identified
+    3 s after the stick, though the healthy actuator 2 keeps the run unidentified (inf)."""
+    result, faults = _stuck_then_lost(lambda t: np.where(t < 5.0, 0.0, 0.15))
+    assert identification_times(result, [2.0, 7.0], 0.1, faults) == [np.inf, 0.0]
+    assert actuator_identification_times(result, [2.0, 7.0], 0.1, faults) == [{0: 3.0},
+                                                                              {1: 0.0}]
+    # the position is what counts too, in units of the bound: 0.3 is the stuck value, not the
+    # position w s; with a bound of 2 its error 0.15 is within 0.1 of it
+    wrong = _stuck_then_lost(lambda t: np.where(t < 5.0, 0.0, 0.3))[0]
+    assert actuator_identification_times(wrong, [2.0, 7.0], 0.1, faults)[0] == {0: np.inf}
+    assert actuator_identification_times(wrong, [2.0, 7.0], 0.1, faults, 2.0)[0] == {0: 2.0}
+    # within the tolerance for good: a w_hat back at 1 over 5.5-6 s resets the time
+    relapse = _stuck_then_lost(lambda t: np.where(t < 5.0, 0.0, 0.15),
+                               lambda t: np.where((t < 4.0) | ((t >= 5.5) & (t < 6.5)), 1, 0.0))
+    assert actuator_identification_times(relapse[0], [2.0, 7.0], 0.1, faults)[0] == {0: 4.5}
+    # reached only after the second fault: never identified
+    late = _stuck_then_lost(lambda t: np.where(t < 7.5, 0.0, 0.15))[0]
+    assert actuator_identification_times(late, [2.0, 7.0], 0.1, faults)[0] == {0: np.inf}
+    assert actuator_identification_times(late, [2.0], 0.1, faults) == [{0: 5.5}]
+    with pytest.raises(ValueError, match="fault_times"):
+        actuator_identification_times(result, [2.5], 0.1, faults)
+
+
 def _scalar_run(scenario: ScalarScenario, stop: float) -> np.ndarray:
     """A run of the scalar scenario to ``stop`` that tracks perfectly and never identifies
     the faults (w_hat stays 1 while the plant's w changes at each fault)."""
@@ -87,17 +125,21 @@ def test_summarize_leaves_out_the_faults_outside_the_run(stop, reported):
     result = _scalar_run(scenario, stop)
     summary = summarize(result, scenario, twin=result)
     per_fault = [key.rsplit(" ", 1)[0] if key.endswith(")") else key for key in summary
-                 if key.split()[0] in ("deviation", "tracking", "identified")]
+                 if key.split()[0] in ("deviation", "tracking", "identified", "actuator")]
     assert per_fault == [f"{name} {k}" for k in range(1, reported + 1)
                          for name in ("deviation peak", "deviation iae", "deviation back",
-                                      "tracking peak", "tracking back", "identified")]
+                                      "tracking peak", "tracking back", "identified",
+                                      "actuator identified")]
     for k in range(1, reported + 1):
         assert summary[f"tracking back {k} (s)"] == 0.0  # x on its reference throughout
         assert summary[f"deviation back {k} (s)"] == 0.0  # the twin is the run itself
         assert summary[f"identified {k} (s)"] == np.inf
+        assert summary[f"actuator identified {k} (s)"] == np.inf
     campaign = run_metrics(result, scenario, metric_names("scalar"), twin=result)
     assert campaign["not identified"] == reported and campaign["deviation not back"] == 0
+    assert campaign["actuator not identified"] == reported
     assert campaign["identified max (s)"] == (np.inf if reported else 0.0)
+    assert campaign["actuator identified max (s)"] == campaign["identified max (s)"]
 
 
 def test_fault_effects_on_a_constructed_case():

@@ -5,7 +5,8 @@ twin (peak and integral of the deviation, time back within tolerance) and one id
 time; a campaign whose cases have different numbers of faults needs the same columns on every
 row, so the per-fault values are reduced to the worst one and to counts of faults whose effect
 never ended or that were never identified (their time is ``inf``: still outside the tolerance at
-the end of the fault's window). A case with no fault costs nothing: every value is 0.
+the end of the fault's window), for the run's estimates as a whole and for the faulty
+actuators' own (``actuator identified``). A case with no fault costs nothing: every value is 0.
 """
 
 from __future__ import annotations
@@ -28,7 +29,8 @@ DEVIATION_UNIT = {"scalar": "-", "vessel": "bis or rad"}
 KEPT = ("violations", "max excess", "alloc err rms", "alloc err max", "w err final")
 #: reductions of the per-fault times
 REDUCED = ("deviation peak max", "deviation iae max", "deviation back max (s)",
-           "identified max (s)", "deviation not back", "not identified")
+           "identified max (s)", "deviation not back", "not identified",
+           "actuator identified max (s)", "actuator not identified")
 
 
 def metric_names(scenario: str) -> tuple[str, ...]:
@@ -99,7 +101,9 @@ def run_metrics(result: np.ndarray, scenario: Any, names: tuple[str, ...],
     integral, _ = _worst(full, "deviation iae ")
     back, not_back = _worst(full, "deviation back ")
     identified, not_identified = _worst(full, "identified ")
+    own, own_not = _worst(full, "actuator identified ")
     full.update({"deviation peak max": peak, "deviation iae max": integral,
                  "deviation back max (s)": back, "identified max (s)": identified,
-                 "deviation not back": not_back, "not identified": not_identified})
+                 "deviation not back": not_back, "not identified": not_identified,
+                 "actuator identified max (s)": own, "actuator not identified": own_not})
     return {name: float(full[name]) for name in names}
