@@ -2,10 +2,13 @@
 
 Every run of the campaign (its cases x its allocators) is simulated in process
 (:func:`pan_fmu.loop.simulate_loop`, which the co-simulation reproduces) once per estimator, and
-measured per fault with :func:`pan_fmu.metrics.summarize`: the time until every w_hat (0 for a
-stuck actuator) and every position s_hat are within the scenario's tolerance for good, until
-the next fault. The tables give, per kind of fault, the share identified within ``--within`` s,
-the faults never identified in their window and the distribution of the times; then the final
+measured per fault in two ways, each time until the estimates are within the scenario's
+tolerance for good, until the next fault: ``run`` (:func:`pan_fmu.metrics.summarize`'s
+``identified k``) waits for every w_hat (0 for a stuck actuator) and every position s_hat of
+the run, ``own`` (:func:`pan_fmu.metrics.actuator_identification_times`) for the faulty
+actuator's own w_hat_j and s_hat_j only. The tables give, per kind of fault, the share
+identified within ``--within`` s, the faults never identified in their window and the
+distribution of the times, in both ways; then the final
 error of the estimates (``w err final``) over the runs with a stuck actuator and over those
 with losses only, and the final position error of each stuck actuator.
 
@@ -13,7 +16,8 @@ With ``--bias-drift`` the RLS's ``bias_drift`` replaces the scenario's: how fast
 estimate follows the current decides how far the healthy estimates sit below 1 (the table of
 the loss-only runs). With ``--bias-frame earth`` the RLS models the bias in the earth frame
 (``RLSSettings.bias_frame``: the current fixed in the earth frame, turned into the body frame
-by the measured heading). ``--forgetting`` replaces the RLS's forgetting factor.
+by the measured heading). ``--forgetting`` replaces the RLS's forgetting factor. ``--misses``
+lists the stuck faults that their own estimates do not identify within ``--within`` s.
 
 Usage::
 
@@ -37,7 +41,14 @@ from pan_fmu.campaign.config import load_config
 from pan_fmu.campaign.runners import scenario_of
 from pan_fmu.campaign.sampling import RunSpec, draw_runs
 from pan_fmu.loop import simulate_loop
-from pan_fmu.metrics import columns, fault_truth, summarize
+from pan_fmu.metrics import (
+    actuator_identification_times,
+    columns,
+    fault_truth,
+    faults_within,
+    position_scale,
+    summarize,
+)
 
 
 def measure(job: tuple[RunSpec, str, dict]) -> dict:
@@ -50,17 +61,30 @@ def measure(job: tuple[RunSpec, str, dict]) -> dict:
         scenario = scenario.replace(rls=dataclasses.replace(scenario.rls, **changes))
     result = simulate_loop(scenario, spec.allocator)
     summary = summarize(result, scenario)
-    s_hat = columns(result, "allocator.s_hat")[-1]
+    within = faults_within(scenario.faults.times, result["time"], scenario.step)
+    own = actuator_identification_times(result, within, scenario.identification_tol,
+                                        scenario.faults, position_scale(scenario))
+    w_hats, s_hats = columns(result, "allocator.w_hat"), columns(result, "allocator.s_hat")
+    s_hat = s_hats[-1]
     w_error = np.abs(columns(result, "allocator.w_hat")[-1]
                      - fault_truth(scenario.faults, result["time"][-1:])[0][0])
     faulty = np.zeros(w_error.size, dtype=bool)
     faulty[[f.actuator - 1 for f in spec.faults]] = True
     faults = sorted(spec.faults, key=lambda f: f.time)
     instants = np.unique([f.time for f in faults]).tolist()  # the schedule's rows, one per time
+    rows = [instants.index(f.time) for f in faults]
+    ends = [np.searchsorted(result["time"], instants[k + 1]) - 1 if k + 1 < len(instants)
+            else result["time"].size - 1 for k in rows]  # the last row of each fault's window
     return {
+        "run": spec.run_id,
+        "faults": faults,
         "kinds": [f.kind for f in faults],
-        "identified": [summary.get(f"identified {instants.index(f.time) + 1} (s)", np.nan)
-                       for f in faults],
+        "identified": [summary.get(f"identified {k + 1} (s)", np.nan) for k in rows],
+        "own": [own[k][f.actuator - 1] if k < len(own) else np.nan
+                for k, f in zip(rows, faults, strict=True)],
+        "window": [result["time"][e] - f.time for e, f in zip(ends, faults, strict=True)],
+        "window end": [(w_hats[e, f.actuator - 1], s_hats[e, f.actuator - 1])
+                       for e, f in zip(ends, faults, strict=True)],
         "position errors": [abs(s_hat[f.actuator - 1] - f.value) for f in faults
                             if f.kind == "stuck"],
         "w err final": summary["w err final"],
@@ -79,16 +103,17 @@ def _quantiles(values) -> str:
 
 def tables(results: dict[str, list[dict]], within: float) -> str:
     """The markdown tables of the measurements of each estimator."""
-    lines = [f"| estimator | faults | identified within {within:g} s | never | time median | "
-             "p90 | max [s] |", "|---|---|---:|---:|---:|---:|---:|"]
+    lines = [f"| estimator | faults | estimates | identified within {within:g} s | never | "
+             "time median | p90 | max [s] |", "|---|---|---|---:|---:|---:|---:|---:|"]
     for estimator, runs in results.items():
         for kind in ("stuck", "effectiveness"):
-            times = np.array([t for r in runs for k, t in zip(r["kinds"], r["identified"],
-                                                               strict=True) if k == kind])
-            if times.size:
-                lines.append(f"| {estimator} | {kind} ({times.size}) | "
-                             f"{np.mean(times <= within):.0%} | "
-                             f"{np.count_nonzero(np.isinf(times))} | {_quantiles(times)} |")
+            for label, key in (("run", "identified"), ("own", "own")):
+                times = np.array([t for r in runs for k, t in zip(r["kinds"], r[key],
+                                                                   strict=True) if k == kind])
+                if times.size:
+                    lines.append(f"| {estimator} | {kind} ({times.size}) | {label} | "
+                                 f"{np.mean(times <= within):.0%} | "
+                                 f"{np.count_nonzero(np.isinf(times))} | {_quantiles(times)} |")
     lines += ["", "| estimator | runs | w err final median | p90 | max | above 0.1 |",
               "|---|---|---:|---:|---:|---:|"]
     for estimator, runs in results.items():
@@ -119,6 +144,25 @@ def tables(results: dict[str, list[dict]], within: float) -> str:
     return "\n".join(lines)
 
 
+def misses(results: dict[str, list[dict]], within: float) -> str:
+    """The stuck faults that their own estimates do not identify within ``within`` s: the
+    window until the next fault (or the end), the actuator's w_hat_j and position error at its
+    end, and the other faults of the run."""
+    lines = ["| estimator | run | stuck | own [s] | run [s] | window [s] | w_hat end | "
+             "position error end | other faults |", "|---|---|---|---:|---:|---:|---:|---:|---|"]
+    for estimator, runs in results.items():
+        for r in runs:
+            for i, fault in enumerate(r["faults"]):
+                if fault.kind != "stuck" or r["own"][i] <= within:
+                    continue
+                w_hat, s_hat = r["window end"][i]
+                others = " ".join(f.token() for f in r["faults"] if f is not fault) or "-"
+                lines.append(f"| {estimator} | {r['run']} | {fault.token()} | {r['own'][i]:.4g} "
+                             f"| {r['identified'][i]:.4g} | {r['window'][i]:.4g} | "
+                             f"{w_hat:.3f} | {s_hat - fault.value:+.3f} | {others} |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--config", default="examples/campaign_vessel.toml",
@@ -136,6 +180,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--forgetting", type=float, default=None,
                         help="the RLS's forgetting factor instead of the scenario's (0.99)")
     parser.add_argument("--workers", type=int, default=1, help="processes (default 1)")
+    parser.add_argument("--misses", action="store_true",
+                        help="list the stuck faults not identified by their own estimates")
     args = parser.parse_args(argv)
     estimators = args.estimators.split(",")
     unknown = sorted(set(estimators) - set(ESTIMATORS))
@@ -157,6 +203,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{args.config}: {len(specs)} runs with faults ({config.runs} cases x "
           f"{', '.join(config.allocators)}), in-process loop{tuning}\n")
     print(tables(results, args.within))
+    if args.misses:
+        print("\n" + misses(results, args.within))
     return 0
 
 

@@ -40,6 +40,7 @@ __all__ = [
     "FaultEffect",
     "fault_effects",
     "faults_within",
+    "position_scale",
     "summarize",
 ]
 
@@ -468,6 +469,18 @@ def faults_within(fault_times, time: np.ndarray, step: float) -> np.ndarray:
     return fault_times[fault_times < time[-1] - _AT_THE_END * step]
 
 
+def position_scale(scenario) -> float:
+    """The unit of a position error: the actuators' largest bound (vessel 1, scalar 5).
+
+    Examples
+    --------
+    >>> from pan_fmu.scenarios import ScalarScenario
+    >>> position_scale(ScalarScenario())
+    5.0
+    """
+    return max(abs(float(np.min(scenario.umin))), abs(float(np.max(scenario.umax))))
+
+
 def summarize(result: np.ndarray, scenario, twin: np.ndarray | None = None) -> dict[str, float]:
     """Every metric of one run of ``scenario`` (a ScalarScenario or VesselScenario), flat.
 
@@ -501,7 +514,7 @@ def summarize(result: np.ndarray, scenario, twin: np.ndarray | None = None) -> d
     out = {f"iae {name}": value for name, value in tracking_iae(result, tracked).items()}
     events = scenario.events()
     recovery = recovery_times(result, tracked, faults, events, scenario.recovery_tol)
-    scale = max(abs(float(np.min(scenario.umin))), abs(float(np.max(scenario.umax))))
+    scale = position_scale(scenario)
     identified = identification_times(result, faults, scenario.identification_tol,
                                       scenario.faults, scale)
     own = actuator_identification_times(result, faults, scenario.identification_tol,
