@@ -19,12 +19,21 @@ the loss-only runs). With ``--bias-frame earth`` the RLS models the bias in the 
 by the measured heading). ``--forgetting`` replaces the RLS's forgetting factor. ``--misses``
 lists the stuck faults that their own estimates do not identify within ``--within`` s.
 
+``--oracle`` asks what limits the estimates by giving the estimator what it must otherwise
+estimate (an experiment of this script, not an option of the library): ``no-current`` runs the
+plant without the current (k_b = 0); ``true-current`` takes the current's true force k_b
+J(psi)^T b (the plant's, averaged over the step as the observer's y is) out of y before the
+allocator reads it, the RLS's bias estimate left as it is (it then has only the observer's
+errors to follow); ``true-current-no-bias`` the same with no bias estimate. ``--loss-only``
+runs only the runs whose faults are all losses of effectiveness.
+
 Usage::
 
     python benchmarks/stuck_estimator.py                          # the vessel campaign, ~8 min
     python benchmarks/stuck_estimator.py --runs 10 --workers 2    # its first 10 cases
     python benchmarks/stuck_estimator.py --bias-drift 2 --estimators paper --workers 2
     python benchmarks/stuck_estimator.py --bias-frame earth --workers 2
+    python benchmarks/stuck_estimator.py --estimators paper --loss-only --oracle true-current
 """
 
 from __future__ import annotations
@@ -49,16 +58,68 @@ from pan_fmu.metrics import (
     position_scale,
     summarize,
 )
+from pan_fmu.plants.vessel import rotation
+
+ORACLES = ("none", "no-current", "true-current", "true-current-no-bias")
 
 
-def measure(job: tuple[RunSpec, str, dict]) -> dict:
+class CurrentRemoved:
+    """The vessel's observer with the current's true force taken out of its y.
+
+    The observer's y is the mean force over the step, B W u + k_b J(psi)^T b (the trapezoidal
+    rule over nu); the mean of k_b J(psi)^T b at both ends of the step (the plant's state) is
+    subtracted from it, so the estimator sees the thrust and the observer's own error only.
+    """
+
+    def __init__(self, observer, plant):
+        self.observer, self.plant = observer, plant
+        self.previous = self._current()
+
+    def _current(self) -> np.ndarray:
+        state = self.plant.state
+        return self.plant.k_b * (rotation(state[2]).T @ state[6:9])
+
+    @property
+    def outputs(self):
+        return self.observer.outputs
+
+    def step(self, t: float, h: float, **inputs):
+        out = self.observer.step(t, h, **inputs)
+        now = self._current()
+        y, self.previous = out.y - 0.5 * (self.previous + now), now
+        return out._replace(y=y)
+
+
+def with_oracle(scenario, oracle: str):
+    """``scenario`` with the ``--oracle`` experiment ``oracle`` (:data:`ORACLES`)."""
+    if oracle == "no-current":
+        return scenario.replace(k_b=0.0)
+    if oracle == "true-current-no-bias":
+        scenario = scenario.replace(rls=dataclasses.replace(scenario.rls, estimate_bias=False))
+    if oracle.startswith("true-current"):
+
+        @dataclasses.dataclass(frozen=True)
+        class TrueCurrent(type(scenario)):
+            def blocks(self, allocator="pan", algorithm="gauss-seidel", **options):
+                blocks = super().blocks(allocator, algorithm, **options)
+                blocks["observer"] = CurrentRemoved(blocks["observer"], blocks["plant"])
+                return blocks
+
+        return TrueCurrent(**{f.name: getattr(scenario, f.name)
+                              for f in dataclasses.fields(scenario)})
+    return scenario
+
+
+def measure(job: tuple[RunSpec, str, dict, str]) -> dict:
     """One run under one estimator (and the changes of its RLS settings, ``bias_drift`` or
-    ``bias_frame``): per fault its kind, identification time and position error; the final
-    errors of the healthy and of the faulty actuators' w_hat (0 the target of a stuck one)."""
-    spec, estimator, changes = job
+    ``bias_frame``, and the ``--oracle`` experiment): per fault its kind, identification times
+    and position error; the final errors of the healthy and of the faulty actuators' w_hat (0
+    the target of a stuck one)."""
+    spec, estimator, changes, oracle = job
     scenario = scenario_of(dataclasses.replace(spec, estimator=estimator))
     if changes:
         scenario = scenario.replace(rls=dataclasses.replace(scenario.rls, **changes))
+    scenario = with_oracle(scenario, oracle)
     result = simulate_loop(scenario, spec.allocator)
     summary = summarize(result, scenario)
     within = faults_within(scenario.faults.times, result["time"], scenario.step)
@@ -180,6 +241,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--forgetting", type=float, default=None,
                         help="the RLS's forgetting factor instead of the scenario's (0.99)")
     parser.add_argument("--workers", type=int, default=1, help="processes (default 1)")
+    parser.add_argument("--oracle", choices=ORACLES, default="none",
+                        help="give the estimator the current (an experiment, see above)")
+    parser.add_argument("--loss-only", action="store_true",
+                        help="only the runs whose faults are all losses of effectiveness")
     parser.add_argument("--misses", action="store_true",
                         help="list the stuck faults not identified by their own estimates")
     args = parser.parse_args(argv)
@@ -189,7 +254,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--estimators must name {', '.join(ESTIMATORS)}; --workers and --runs "
                      f"must be >= 1 (got {args.estimators!r}, {args.workers}, {args.runs})")
     config = load_config(args.config, runs=args.runs)
-    specs = [s for s in draw_runs(config) if s.faults]
+    specs = [s for s in draw_runs(config) if s.faults and not (
+        args.loss_only and any(f.kind == "stuck" for f in s.faults))]
     changes = {name: value for name, value in (("bias_drift", args.bias_drift),
                                                 ("bias_frame", args.bias_frame),
                                                 ("forgetting", args.forgetting))
@@ -197,9 +263,10 @@ def main(argv: list[str] | None = None) -> int:
     results = {}
     with ProcessPoolExecutor(args.workers) as pool:
         for estimator in estimators:
-            jobs = [(s, estimator, changes) for s in specs]
+            jobs = [(s, estimator, changes, args.oracle) for s in specs]
             results[estimator] = list(pool.map(measure, jobs))
     tuning = "".join(f", RLS {name} {value}" for name, value in changes.items())
+    tuning += "" if args.oracle == "none" else f", oracle {args.oracle}"
     print(f"{args.config}: {len(specs)} runs with faults ({config.runs} cases x "
           f"{', '.join(config.allocators)}), in-process loop{tuning}\n")
     print(tables(results, args.within))
