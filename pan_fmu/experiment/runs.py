@@ -166,7 +166,8 @@ METRICS_NOTE = (
     "it is within the scenario's tolerance for good (0.05 scalar, 0.02 bis/rad vessel); "
     "`tracking peak k` / `tracking back k (s)` are |y - r| in the same window up to the next "
     "event (set-point approach included, not the fault's effect); `identified k (s)`: time "
-    "until max |w_hat - w| is within tolerance; bound violations of u, estimation error of w, "
+    "until max |w_hat - w| is within tolerance, `actuator identified k (s)` until the faulty "
+    "actuators' own estimates are; bound violations of u, estimation error of w, "
     "allocation error ||v - B W u|| (W the plant's true effectiveness, which nothing in the "
     "control chain reads)."
 )
