@@ -16,7 +16,8 @@ With ``--bias-drift`` the RLS's ``bias_drift`` replaces the scenario's: how fast
 estimate follows the current decides how far the healthy estimates sit below 1 (the table of
 the loss-only runs). With ``--bias-frame earth`` the RLS models the bias in the earth frame
 (``RLSSettings.bias_frame``: the current fixed in the earth frame, turned into the body frame
-by the measured heading). ``--forgetting`` replaces the RLS's forgetting factor. ``--misses``
+by the measured heading). ``--forgetting`` and ``--p-max`` replace the RLS's forgetting
+factor and covariance bound (the fast RLS of the stuck estimator's too). ``--misses``
 lists the stuck faults that their own estimates do not identify within ``--within`` s.
 
 ``--oracle`` asks what limits the estimates by giving the estimator what it must otherwise
@@ -240,6 +241,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="the RLS's bias_frame instead of the scenario's (body)")
     parser.add_argument("--forgetting", type=float, default=None,
                         help="the RLS's forgetting factor instead of the scenario's (0.99)")
+    parser.add_argument("--p-max", type=float, default=None,
+                        help="the RLS's covariance bound p_max instead of the scenario's (10)")
     parser.add_argument("--workers", type=int, default=1, help="processes (default 1)")
     parser.add_argument("--oracle", choices=ORACLES, default="none",
                         help="give the estimator the current (an experiment, see above)")
@@ -258,7 +261,8 @@ def main(argv: list[str] | None = None) -> int:
         args.loss_only and any(f.kind == "stuck" for f in s.faults))]
     changes = {name: value for name, value in (("bias_drift", args.bias_drift),
                                                 ("bias_frame", args.bias_frame),
-                                                ("forgetting", args.forgetting))
+                                                ("forgetting", args.forgetting),
+                                                ("p_max", args.p_max))
                if value is not None}
     results = {}
     with ProcessPoolExecutor(args.workers) as pool:
