@@ -18,7 +18,8 @@ the loss-only runs). With ``--bias-frame earth`` the RLS models the bias in the 
 (``RLSSettings.bias_frame``: the current fixed in the earth frame, turned into the body frame
 by the measured heading). ``--forgetting`` and ``--p-max`` replace the RLS's forgetting
 factor and covariance bound (the fast RLS of the stuck estimator's too). ``--misses``
-lists the stuck faults that their own estimates do not identify within ``--within`` s.
+lists the stuck faults that their own estimates do not identify within ``--within`` s,
+``--healthy-misses`` the loss-only runs whose healthy w_hat do not all end within 0.02 of 1.
 
 ``--oracle`` asks what limits the estimates by giving the estimator what it must otherwise
 estimate (an experiment of this script, not an option of the library): ``no-current`` runs the
@@ -152,6 +153,7 @@ def measure(job: tuple[RunSpec, str, dict, str]) -> dict:
         "w err final": summary["w err final"],
         "healthy error": float(w_error[~faulty].max(initial=0.0)),
         "faulty error": float(w_error[faulty].max(initial=0.0)),
+        "worst healthy": int(np.argmax(np.where(faulty, -1.0, w_error))) + 1,
     }
 
 
@@ -225,6 +227,20 @@ def misses(results: dict[str, list[dict]], within: float) -> str:
     return "\n".join(lines)
 
 
+def healthy_misses(results: dict[str, list[dict]], tol: float = 0.02) -> str:
+    """The loss-only runs whose worst healthy |w_hat - 1| ends above ``tol``: which thruster,
+    and the run's faults."""
+    lines = ["| estimator | run | worst healthy thruster | its final error | faults |",
+             "|---|---|---:|---:|---|"]
+    for estimator, runs in results.items():
+        for r in runs:
+            if "stuck" not in r["kinds"] and r["healthy error"] > tol:
+                lines.append(f"| {estimator} | {r['run']} | {r['worst healthy']} | "
+                             f"{r['healthy error']:.3g} | "
+                             f"{' '.join(f.token() for f in r['faults'])} |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--config", default="examples/campaign_vessel.toml",
@@ -250,6 +266,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="only the runs whose faults are all losses of effectiveness")
     parser.add_argument("--misses", action="store_true",
                         help="list the stuck faults not identified by their own estimates")
+    parser.add_argument("--healthy-misses", action="store_true",
+                        help="list the loss-only runs with a healthy w_hat not within 0.02 of 1")
     args = parser.parse_args(argv)
     estimators = args.estimators.split(",")
     unknown = sorted(set(estimators) - set(ESTIMATORS))
@@ -276,6 +294,8 @@ def main(argv: list[str] | None = None) -> int:
     print(tables(results, args.within))
     if args.misses:
         print("\n" + misses(results, args.within))
+    if args.healthy_misses:
+        print("\n" + healthy_misses(results))
     return 0
 
 
