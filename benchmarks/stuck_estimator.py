@@ -129,8 +129,7 @@ def measure(job: tuple[RunSpec, str, dict, str]) -> dict:
                                         scenario.faults, position_scale(scenario))
     w_hats, s_hats = columns(result, "allocator.w_hat"), columns(result, "allocator.s_hat")
     s_hat = s_hats[-1]
-    w_error = np.abs(columns(result, "allocator.w_hat")[-1]
-                     - fault_truth(scenario.faults, result["time"][-1:])[0][0])
+    w_error = np.abs(w_hats[-1] - fault_truth(scenario.faults, result["time"][-1:])[0][0])
     faulty = np.zeros(w_error.size, dtype=bool)
     faulty[[f.actuator - 1 for f in spec.faults]] = True
     faults = sorted(spec.faults, key=lambda f: f.time)
