@@ -177,18 +177,19 @@ def test_console_script_ends_with_the_commands_status(tmp_path, build_dir):
     assert missing.returncode == 1 and "pan-fmu build" in missing.stderr
 
 
-#: ``pan-fmu`` that sends itself SIGINT when the master steps the plant from t = 1 s: a Ctrl-C in
-#: the middle of the co-simulation, at the same point on any machine
+#: ``pan-fmu`` that sends itself SIGINT when the plant FMU steps from t = 1 s (its block, the
+#: library's, which the FMU runs in this process): a Ctrl-C in the middle of the co-simulation,
+#: at the same point on any machine, whether the master steps in C or in Python
 INTERRUPTED_CLI = """
 import os, signal, sys
 from pan_fmu.cli import main
-from pan_fmu.cosim import master
-step = master._Slave.step
-def step_then_interrupt(self, time, step_size):
-    if self.name == "plant" and time >= 1.0:
+from pan_fmu.plants.scalar import ScalarPlant
+step = ScalarPlant.step
+def step_then_interrupt(self, t, h, u):
+    if t >= 1.0:
         os.kill(os.getpid(), signal.SIGINT)
-    step(self, time, step_size)
-master._Slave.step = step_then_interrupt
+    return step(self, t, h, u)
+ScalarPlant.step = step_then_interrupt
 sys.argv[0] = "pan-fmu"
 sys.exit(main())
 """
