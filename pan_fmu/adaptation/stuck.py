@@ -88,6 +88,14 @@ FAST_FORGETTING = 0.95
 FAST_STEPS = 18
 #: the fast RLS's bias drift, a fraction of the RLS's
 FAST_DRIFT = 0.02
+#: updates in the window of the response test: 10 s on the vessel, as MEASURE_STEPS, at least
+#: one full period of its excitation's fundamental (20 updates), so that u_j's excitation is in
+#: the window whatever its phase; 34 degrees of freedom for the residual's variance
+RESPONSE_STEPS = 36
+#: standard errors of the response test's gain: the 3-sigma rule, a one-sided false alarm
+#: probability of 1.3e-3 per bound and window under Gaussian residuals (the test runs only
+#: while w_hat_j <= w_measure, so rarely on a healthy actuator)
+RESPONSE_SIGMAS = 3.0
 
 
 class StuckActuatorRLS:
@@ -163,6 +171,11 @@ class StuckActuatorRLS:
         self._quiet = np.zeros(self.m)
         # updates since w_hat_j fell to w_measure, per actuator
         self._falling = np.zeros(self.m)
+        # the last RESPONSE_STEPS (u, y, J(psi)^T) of the response test, a ring, and its fill
+        self._window_u = np.zeros((RESPONSE_STEPS, self.m))
+        self._window_y = np.zeros((RESPONSE_STEPS, self.n))
+        self._window_turn = np.tile(np.eye(self.n), (RESPONSE_STEPS, 1, 1))
+        self._filled = 0
 
     @property
     def w(self) -> np.ndarray:
@@ -204,6 +217,9 @@ class StuckActuatorRLS:
                 and (not self.rls.earth or np.isfinite(psi))):
             return w
         turn = self.rls.to_body
+        slot = self._filled % RESPONSE_STEPS
+        self._window_u[slot], self._window_y[slot], self._window_turn[slot] = u, own + given, turn
+        self._filled += 1
         # the unexplained force, in the bias frame: d_hat and the stuck actuators' force
         force = self.rls.bias_state + turn.T @ given
         responding = w >= self.w_high
@@ -226,7 +242,8 @@ class StuckActuatorRLS:
             self._sum[measure] += step + w[measure] * u[measure]
             self._count[measure] += 1.0
         self._quiet = np.where(fast <= self.w_low, self._quiet + 1.0, 0.0)
-        found = ~self.stuck & ((w <= self.w_low) | (falling & (self._quiet >= FAST_STEPS)))
+        found = ~self.stuck & ((w <= self.w_low) | (falling & (
+            (self._quiet >= FAST_STEPS) | self.not_responding())))
         if found.any():
             self.rls.theta[: self.m][found] = 0.0
             w = self.rls.w
@@ -236,6 +253,47 @@ class StuckActuatorRLS:
             self.stuck[found] = True
             self._give_back(-self.B[:, found] @ self._positions[found])
         return w
+
+    def response(self) -> tuple[np.ndarray, np.ndarray]:
+        """The response test's gains g (m,) and their standard errors (m,) over the window.
+
+        Over the last ``RESPONSE_STEPS`` updates k, the part of the measured force along the
+        column B_j that the model with the current estimates does not give to the others,
+
+            z_jk = B_j^T (y_k - B diag(u_k) w_hat - J(psi_k)^T d_hat - B s_hat) / ||B_j||^2
+                   + w_hat_j u_jk,
+
+        is regressed on u_jk, both less their window means (the slow force the estimates
+        miss, constant over the window, drops out): z_jk = g_j u_jk + c_j + e_jk. g_j is what
+        actuator j gives per unit of its command: w_j if the others' estimates are right,
+        0 if j does not respond. Its standard error is sigma_j / sqrt(sum_k (u_jk - mean)^2),
+        sigma_j^2 the residuals' variance (RESPONSE_STEPS - 2 degrees of freedom): it is
+        small only when u_j has moved enough, against the noise of the data themselves. NaN
+        for both until the window is full; an infinite error where u_j has not moved.
+        """
+        if self._filled < RESPONSE_STEPS:
+            return np.full(self.m, np.nan), np.full(self.m, np.nan)
+        w, U = self.rls.w, self._window_u
+        error = (self._window_y - self.B @ self._positions - (U * w) @ self.B.T
+                 - self._window_turn @ self.rls.bias_state)
+        z = error @ self._project.T + U * w
+        du, dz = U - U.mean(axis=0), z - z.mean(axis=0)
+        energy = np.einsum("kj,kj->j", du, du)
+        moved = energy > 0.0
+        gain = np.divide(np.einsum("kj,kj->j", du, dz), energy, out=np.zeros(self.m),
+                         where=moved)
+        residual = dz - gain * du
+        variance = np.einsum("kj,kj->j", residual, residual) / (RESPONSE_STEPS - 2)
+        spread = np.divide(variance, energy, out=np.full(self.m, np.inf), where=moved)
+        return gain, np.sqrt(spread)
+
+    def not_responding(self) -> np.ndarray:
+        """Actuators (m,) whose response gain is near 0 beyond doubt: the interval of
+        ``RESPONSE_SIGMAS`` standard errors about g_j lies within [-w_low, w_low]
+        (:meth:`response`; two one-sided tests of |w_j| >= w_low, each rejected). False for
+        all until the window is full."""
+        gain, error = self.response()
+        return np.abs(gain) + RESPONSE_SIGMAS * error <= self.w_low
 
     def _give_back(self, force: np.ndarray) -> None:
         """Add a force of the frame of y to both RLS's bias estimates (a stuck actuator's force
