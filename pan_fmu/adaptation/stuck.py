@@ -273,9 +273,10 @@ class StuckActuatorRLS:
         """
         if self._filled < RESPONSE_STEPS:
             return np.full(self.m, np.nan), np.full(self.m, np.nan)
-        w, U = self.rls.w, self._window_u
-        error = (self._window_y - self.B @ self._positions - (U * w) @ self.B.T
-                 - self._window_turn @ self.rls.bias_state)
+        order = (np.arange(RESPONSE_STEPS) + self._filled) % RESPONSE_STEPS  # oldest first
+        w, U = self.rls.w, self._window_u[order]
+        error = (self._window_y[order] - self.B @ self._positions - (U * w) @ self.B.T
+                 - self._window_turn[order] @ self.rls.bias_state)
         z = error @ self._project.T + U * w
         du, dz = U - U.mean(axis=0), z - z.mean(axis=0)
         energy = np.einsum("kj,kj->j", du, du)
@@ -284,6 +285,10 @@ class StuckActuatorRLS:
                          where=moved)
         residual = dz - gain * du
         variance = np.einsum("kj,kj->j", residual, residual) / (RESPONSE_STEPS - 2)
+        # serially correlated residuals and command: the variance of the gain is larger by
+        # (1 + r_e r_u) / (1 - r_e r_u), r the lag-1 autocorrelations (AR(1) approximation)
+        product = _lag_correlation(residual) * _lag_correlation(du)
+        variance *= (1.0 + np.maximum(product, 0.0)) / (1.0 - np.clip(product, 0.0, 1.0 - 1e-12))
         spread = np.divide(variance, energy, out=np.full(self.m, np.inf), where=moved)
         return gain, np.sqrt(spread)
 
@@ -300,6 +305,14 @@ class StuckActuatorRLS:
         leaves d_hat when its position is taken as given, and returns when it responds)."""
         self.rls.absorb(force)
         self.fast.absorb(force)
+
+
+def _lag_correlation(x: np.ndarray) -> np.ndarray:
+    """The lag-1 autocorrelation of each column of x (k, m), samples in time order (0 for a
+    column of zeros)."""
+    power = np.einsum("kj,kj->j", x, x)
+    lagged = np.einsum("kj,kj->j", x[1:], x[:-1])
+    return np.divide(lagged, power, out=np.zeros(x.shape[1]), where=power > 0.0)
 
 
 def make_estimator(B, settings: RLSSettings | None = None, w0=None, bounds=None):
