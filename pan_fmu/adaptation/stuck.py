@@ -65,6 +65,7 @@ import dataclasses
 from collections import deque
 
 import numpy as np
+from scipy.special import stdtrit
 
 from pan_fmu.adaptation.estimation import EffectivenessRLS, RLSSettings
 
@@ -92,10 +93,10 @@ FAST_DRIFT = 0.02
 #: one full period of its excitation's fundamental (20 updates), so that u_j's excitation is in
 #: the window whatever its phase; 34 degrees of freedom for the residual's variance
 RESPONSE_STEPS = 36
-#: standard errors of the response test's gain: the 3-sigma rule, a one-sided false alarm
-#: probability of 1.3e-3 per bound and window under Gaussian residuals (the test runs only
-#: while w_hat_j <= w_measure, so rarely on a healthy actuator)
-RESPONSE_SIGMAS = 3.0
+#: false alarm probability of each one-sided bound of the response test, per window: that of
+#: the 3-sigma rule (Gaussian tail beyond 3), taken with the Student t quantile of the
+#: window's effective degrees of freedom
+RESPONSE_ALPHA = 1.35e-3
 
 
 class StuckActuatorRLS:
@@ -254,8 +255,9 @@ class StuckActuatorRLS:
             self._give_back(-self.B[:, found] @ self._positions[found])
         return w
 
-    def response(self) -> tuple[np.ndarray, np.ndarray]:
-        """The response test's gains g (m,) and their standard errors (m,) over the window.
+    def response(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The response test over the window: the gains g (m,), their standard errors (m,)
+        and the residuals' effective degrees of freedom (m,).
 
         Over the last ``RESPONSE_STEPS`` updates k, the part of the measured force along the
         column B_j that the model with the current estimates does not give to the others,
@@ -272,7 +274,7 @@ class StuckActuatorRLS:
         for both until the window is full; an infinite error where u_j has not moved.
         """
         if self._filled < RESPONSE_STEPS:
-            return np.full(self.m, np.nan), np.full(self.m, np.nan)
+            return np.full(self.m, np.nan), np.full(self.m, np.nan), np.zeros(self.m)
         order = (np.arange(RESPONSE_STEPS) + self._filled) % RESPONSE_STEPS  # oldest first
         w, U = self.rls.w, self._window_u[order]
         error = (self._window_y[order] - self.B @ self._positions - (U * w) @ self.B.T
@@ -284,21 +286,27 @@ class StuckActuatorRLS:
         gain = np.divide(np.einsum("kj,kj->j", du, dz), energy, out=np.zeros(self.m),
                          where=moved)
         residual = dz - gain * du
+        # serially correlated residuals and command (AR(1) approximation, r their lag-1
+        # autocorrelations): the gain's variance is larger by (1 + r_e r_u) / (1 - r_e r_u)
+        # and the window holds RESPONSE_STEPS (1 - r_e r_u) / (1 + r_e r_u) independent
+        # samples; never counted as better than white
+        product = np.clip(_lag_correlation(residual) * _lag_correlation(du), 0.0, 1.0)
+        samples = RESPONSE_STEPS * (1.0 - product) / (1.0 + product)
         variance = np.einsum("kj,kj->j", residual, residual) / (RESPONSE_STEPS - 2)
-        # serially correlated residuals and command: the variance of the gain is larger by
-        # (1 + r_e r_u) / (1 - r_e r_u), r the lag-1 autocorrelations (AR(1) approximation)
-        product = _lag_correlation(residual) * _lag_correlation(du)
-        variance *= (1.0 + np.maximum(product, 0.0)) / (1.0 - np.clip(product, 0.0, 1.0 - 1e-12))
-        spread = np.divide(variance, energy, out=np.full(self.m, np.inf), where=moved)
-        return gain, np.sqrt(spread)
+        spread = np.divide(variance * RESPONSE_STEPS, energy * samples,
+                           out=np.full(self.m, np.inf), where=moved & (samples > 0.0))
+        return gain, np.sqrt(spread), samples - 2.0
 
     def not_responding(self) -> np.ndarray:
-        """Actuators (m,) whose response gain is near 0 beyond doubt: the interval of
-        ``RESPONSE_SIGMAS`` standard errors about g_j lies within [-w_low, w_low]
-        (:meth:`response`; two one-sided tests of |w_j| >= w_low, each rejected). False for
-        all until the window is full."""
-        gain, error = self.response()
-        return np.abs(gain) + RESPONSE_SIGMAS * error <= self.w_low
+        """Actuators (m,) whose response gain is near 0 beyond doubt: the interval of t
+        standard errors about g_j lies within [-w_low, w_low], t the Student quantile of
+        1 - ``RESPONSE_ALPHA`` for the window's effective degrees of freedom
+        (:meth:`response`; two one-sided tests of |w_j| >= w_low, each rejected at
+        ``RESPONSE_ALPHA``). False for all until the window is full."""
+        gain, error, freedom = self.response()
+        usable = freedom > 0.0
+        quantile = stdtrit(np.where(usable, freedom, 1.0), 1.0 - RESPONSE_ALPHA)
+        return usable & (np.abs(gain) + quantile * error <= self.w_low)
 
     def _give_back(self, force: np.ndarray) -> None:
         """Add a force of the frame of y to both RLS's bias estimates (a stuck actuator's force
