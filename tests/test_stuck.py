@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from pan_fmu.adaptation.estimation import EffectivenessRLS, RLSSettings
-from pan_fmu.adaptation.stuck import StuckActuatorRLS, make_estimator
+from pan_fmu.adaptation.stuck import RESPONSE_STEPS, StuckActuatorRLS, make_estimator
 from pan_fmu.campaign.config import default_config
 from pan_fmu.campaign.report import reproduce_command
 from pan_fmu.campaign.runners import fault_schedule
@@ -164,3 +164,60 @@ def test_the_benchmark_prints_the_tables_per_estimator():
     bad = subprocess.run([*script, "--estimators", "kalman"], cwd=root, capture_output=True,
                          text=True)
     assert bad.returncode == 2 and "--estimators must name paper, stuck" in bad.stderr
+
+
+#: a plant of four thrusters with distinct columns, the RLS tuned as the vessel's (covariance
+#: bounded by 10, a drifting bias), the commands a slow demand plus an excitation of 0.1
+TOY_B = np.array([[1.0, 0.0, 0.7, -0.7], [0.0, 1.0, 0.7, 0.7], [0.3, -0.3, 0.2, -0.2]])
+TOY_RLS = RLSSettings(forgetting=0.99, p0=10.0, p_min=1e-3, p_max=10.0, jump_threshold=0.3,
+                      estimate_bias=True, bias_drift=0.5)
+
+
+def toy_run(seed: int, applied_of, steps: int = 600, test: bool = True):
+    """Run a StuckActuatorRLS on the toy plant: y = B applied_of(k, u) + a constant force +
+    noise of 0.01; return the estimator and the update (or None) at which thruster 3 was
+    first taken as stuck, checking on every update that no other thruster is, and that the
+    response test finds no healthy thruster not responding."""
+    rls = StuckActuatorRLS(TOY_B, TOY_RLS, bounds=(-1.0, 1.0))
+    if not test:  # the earlier rules alone: the fast RLS's estimate and w_hat itself
+        rls.not_responding = lambda: np.zeros(4, dtype=bool)
+    rng = np.random.default_rng(seed)
+    found = None
+    for k in range(steps):
+        u = np.clip(0.3 * np.sin(2 * np.pi * k / 300 + np.arange(4))
+                    + 0.1 * rng.standard_normal(4), -1.0, 1.0)
+        y = TOY_B @ applied_of(k, u) + [0.05, -0.025, 0.01] + 0.01 * rng.standard_normal(3)
+        rls.update(u, y)
+        if found is None and rls.stuck[2]:
+            found = k
+        assert not rls.stuck[[0, 1, 3]].any()
+        if test:
+            assert not rls.not_responding()[[0, 1, 3]].any()
+    return rls, found
+
+
+def test_the_response_test_finds_a_stuck_thruster_within_its_window_and_no_healthy_one():
+    def stuck(k, u):
+        return np.where((np.arange(4) == 2) & (k >= 200), 0.3, u)
+
+    for seed in range(3):
+        rls, found = toy_run(seed, stuck)
+        # found once the window holds only updates after the stick, before the earlier rules
+        assert 200 <= found < 200 + RESPONSE_STEPS
+        assert toy_run(seed, stuck, test=False)[1] > found
+        assert rls.w[2] <= 0.1 and rls.positions[2] == pytest.approx(0.3, abs=0.02)
+        gain, error, freedom = rls.response()
+        assert abs(gain[2]) < 0.1 and np.all(np.abs(np.delete(gain, 2) - 1.0) < 0.1)
+        assert np.all(freedom > 0.0) and np.all(error < 0.1)
+
+
+def test_the_response_test_takes_neither_a_healthy_nor_a_lost_thruster_as_not_responding():
+    def lost(k, u):  # thruster 3 keeps half its effectiveness from update 200 on
+        return np.where((np.arange(4) == 2) & (k >= 200), 0.5 * u, u)
+
+    for seed in range(3):
+        rls, found = toy_run(seed, lost, steps=1000)
+        assert found is None and not rls.not_responding().any()
+        assert rls.response()[0][2] == pytest.approx(0.5, abs=0.1)
+    fresh = StuckActuatorRLS(TOY_B, TOY_RLS)  # no window yet: no decision, no gain
+    assert not fresh.not_responding().any() and np.isnan(fresh.response()[0]).all()
