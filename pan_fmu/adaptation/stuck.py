@@ -17,9 +17,15 @@ the two parts are not identifiable alike:
   the same data, with a bias that barely drifts and a shorter memory (``FAST_FORGETTING``,
   ``FAST_DRIFT``), sees a non-responding actuator within seconds; it only decides (w_fast_j <=
   ``w_low`` for ``FAST_STEPS`` updates while the paper's w_hat_j is already falling, <=
-  ``w_measure``) and its estimates are never output. When it decides, the paper's w_hat_j is
-  set to 0, the value the model gives a stuck actuator, and the RLS goes on from there (if j
-  does respond it drives w_hat_j back up).
+  ``w_measure``) and its estimates are never output. Both RLS fall only as fast as their
+  bounded covariance lets them; a *response test* on the data themselves decides sooner
+  (:meth:`StuckActuatorRLS.response`): over the last ``RESPONSE_STEPS`` updates, the force
+  along B_j that the estimates do not give to the other actuators is regressed on u_j less
+  its mean; when the fitted gain is within ``w_low`` of 0 beyond doubt (a Student interval
+  of the gain, with the residuals' own noise level and serial correlation, inside [-w_low,
+  w_low]) while w_hat_j is falling, j is not responding. When either test decides, the
+  paper's w_hat_j is set to 0, the value the model gives a stuck actuator, and the RLS goes
+  on from there (if j does respond it drives w_hat_j back up).
 * **s is not, from y alone.** B s lies in the range of B: with m > n actuators any s in the
   null space of B is invisible, and on the vessel the estimated slow force d (the current)
   spans the whole range, so B s and d are one and the same constant to the regression. Two
