@@ -275,9 +275,17 @@ class StuckActuatorRLS:
         miss, constant over the window, drops out): z_jk = g_j u_jk + c_j + e_jk. g_j is what
         actuator j gives per unit of its command: w_j if the others' estimates are right,
         0 if j does not respond. Its standard error is sigma_j / sqrt(sum_k (u_jk - mean)^2),
-        sigma_j^2 the residuals' variance (RESPONSE_STEPS - 2 degrees of freedom): it is
-        small only when u_j has moved enough, against the noise of the data themselves. NaN
-        for both until the window is full; an infinite error where u_j has not moved.
+        sigma_j^2 the residuals' variance, times sqrt((1 + r) / (1 - r)) with r >= 0 the
+        product of the lag-1 autocorrelations of the residuals and of u_j (the AR(1)
+        approximation of serially correlated samples; the slow errors of the estimates make
+        the residuals so): it is small only when u_j has moved enough, against the noise of
+        the data themselves. The effective degrees of freedom are RESPONSE_STEPS (1 - r) /
+        (1 + r) - 2. Gains and errors are NaN and the degrees 0 until the window is full; the
+        error is infinite where u_j has not moved.
+
+        Returns
+        -------
+        gain, error, freedom : ndarray (m,)
         """
         if self._filled < RESPONSE_STEPS:
             return np.full(self.m, np.nan), np.full(self.m, np.nan), np.zeros(self.m)
