@@ -97,7 +97,7 @@ FAST_STEPS = 18
 FAST_DRIFT = 0.02
 #: updates in the window of the response test: 10 s on the vessel, as MEASURE_STEPS, at least
 #: one full period of its excitation's fundamental (20 updates), so that u_j's excitation is in
-#: the window whatever its phase; 34 degrees of freedom for the residual's variance
+#: the window whatever its phase; at most 34 degrees of freedom for the residuals
 RESPONSE_STEPS = 36
 #: false alarm probability of each one-sided bound of the response test, per window: that of
 #: the 3-sigma rule (Gaussian tail beyond 3), taken with the Student t quantile of the
@@ -211,9 +211,9 @@ class StuckActuatorRLS:
         Both RLS updates are the paper's (:meth:`EffectivenessRLS.update
         <pan_fmu.adaptation.estimation.EffectivenessRLS.update>`), of y - B s_hat (the stuck
         actuators' force is given); then each actuator's state (responding, neither, stuck)
-        and position follow from w_hat, the fast estimate and d_hat (module doc). ``psi`` is
-        the heading, for ``bias_frame = "earth"``. A non-finite ``u``, ``y`` or ``psi`` is
-        skipped, as the RLS skips it.
+        and position follow from w_hat, the fast estimate, the response test and d_hat (module
+        doc). ``psi`` is the heading, for ``bias_frame = "earth"``. A non-finite ``u``, ``y``
+        or ``psi`` is skipped, as the RLS skips it (and the response test's window too).
         """
         given = self.B @ self._positions
         own = np.asarray(y, dtype=float).reshape(self.n) - given
