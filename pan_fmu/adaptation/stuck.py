@@ -17,9 +17,15 @@ the two parts are not identifiable alike:
   the same data, with a bias that barely drifts and a shorter memory (``FAST_FORGETTING``,
   ``FAST_DRIFT``), sees a non-responding actuator within seconds; it only decides (w_fast_j <=
   ``w_low`` for ``FAST_STEPS`` updates while the paper's w_hat_j is already falling, <=
-  ``w_measure``) and its estimates are never output. When it decides, the paper's w_hat_j is
-  set to 0, the value the model gives a stuck actuator, and the RLS goes on from there (if j
-  does respond it drives w_hat_j back up).
+  ``w_measure``) and its estimates are never output. Both RLS fall only as fast as their
+  bounded covariance lets them; a *response test* on the data themselves decides sooner
+  (:meth:`StuckActuatorRLS.response`): over the last ``RESPONSE_STEPS`` updates, the force
+  along B_j that the estimates do not give to the other actuators is regressed on u_j less
+  its mean; when the fitted gain is within ``w_low`` of 0 beyond doubt (a Student interval
+  of the gain, with the residuals' own noise level and serial correlation, inside [-w_low,
+  w_low]) while w_hat_j is falling, j is not responding. When either test decides, the
+  paper's w_hat_j is set to 0, the value the model gives a stuck actuator, and the RLS goes
+  on from there (if j does respond it drives w_hat_j back up).
 * **s is not, from y alone.** B s lies in the range of B: with m > n actuators any s in the
   null space of B is invisible, and on the vessel the estimated slow force d (the current)
   spans the whole range, so B s and d are one and the same constant to the regression. Two
@@ -65,6 +71,7 @@ import dataclasses
 from collections import deque
 
 import numpy as np
+from scipy.special import stdtrit
 
 from pan_fmu.adaptation.estimation import EffectivenessRLS, RLSSettings
 
@@ -88,6 +95,14 @@ FAST_FORGETTING = 0.95
 FAST_STEPS = 18
 #: the fast RLS's bias drift, a fraction of the RLS's
 FAST_DRIFT = 0.02
+#: updates in the window of the response test: 10 s on the vessel, as MEASURE_STEPS, at least
+#: one full period of its excitation's fundamental (20 updates), so that u_j's excitation is in
+#: the window whatever its phase; at most 34 degrees of freedom for the residuals
+RESPONSE_STEPS = 36
+#: false alarm probability of each one-sided bound of the response test, per window: that of
+#: the 3-sigma rule (Gaussian tail beyond 3), taken with the Student t quantile of the
+#: window's effective degrees of freedom
+RESPONSE_ALPHA = 1.35e-3
 
 
 class StuckActuatorRLS:
@@ -163,6 +178,11 @@ class StuckActuatorRLS:
         self._quiet = np.zeros(self.m)
         # updates since w_hat_j fell to w_measure, per actuator
         self._falling = np.zeros(self.m)
+        # the last RESPONSE_STEPS (u, y, J(psi)^T) of the response test, a ring, and its fill
+        self._window_u = np.zeros((RESPONSE_STEPS, self.m))
+        self._window_y = np.zeros((RESPONSE_STEPS, self.n))
+        self._window_turn = np.tile(np.eye(self.n), (RESPONSE_STEPS, 1, 1))
+        self._filled = 0
 
     @property
     def w(self) -> np.ndarray:
@@ -191,9 +211,9 @@ class StuckActuatorRLS:
         Both RLS updates are the paper's (:meth:`EffectivenessRLS.update
         <pan_fmu.adaptation.estimation.EffectivenessRLS.update>`), of y - B s_hat (the stuck
         actuators' force is given); then each actuator's state (responding, neither, stuck)
-        and position follow from w_hat, the fast estimate and d_hat (module doc). ``psi`` is
-        the heading, for ``bias_frame = "earth"``. A non-finite ``u``, ``y`` or ``psi`` is
-        skipped, as the RLS skips it.
+        and position follow from w_hat, the fast estimate, the response test and d_hat (module
+        doc). ``psi`` is the heading, for ``bias_frame = "earth"``. A non-finite ``u``, ``y``
+        or ``psi`` is skipped, as the RLS skips it (and the response test's window too).
         """
         given = self.B @ self._positions
         own = np.asarray(y, dtype=float).reshape(self.n) - given
@@ -204,6 +224,9 @@ class StuckActuatorRLS:
                 and (not self.rls.earth or np.isfinite(psi))):
             return w
         turn = self.rls.to_body
+        slot = self._filled % RESPONSE_STEPS
+        self._window_u[slot], self._window_y[slot], self._window_turn[slot] = u, own + given, turn
+        self._filled += 1
         # the unexplained force, in the bias frame: d_hat and the stuck actuators' force
         force = self.rls.bias_state + turn.T @ given
         responding = w >= self.w_high
@@ -226,7 +249,8 @@ class StuckActuatorRLS:
             self._sum[measure] += step + w[measure] * u[measure]
             self._count[measure] += 1.0
         self._quiet = np.where(fast <= self.w_low, self._quiet + 1.0, 0.0)
-        found = ~self.stuck & ((w <= self.w_low) | (falling & (self._quiet >= FAST_STEPS)))
+        found = ~self.stuck & ((w <= self.w_low) | (falling & (
+            (self._quiet >= FAST_STEPS) | self.not_responding())))
         if found.any():
             self.rls.theta[: self.m][found] = 0.0
             w = self.rls.w
@@ -237,11 +261,80 @@ class StuckActuatorRLS:
             self._give_back(-self.B[:, found] @ self._positions[found])
         return w
 
+    def response(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The response test over the window: the gains g (m,), their standard errors (m,)
+        and the residuals' effective degrees of freedom (m,).
+
+        Over the last ``RESPONSE_STEPS`` updates k, the part of the measured force along the
+        column B_j that the model with the current estimates does not give to the others,
+
+            z_jk = B_j^T (y_k - B diag(u_k) w_hat - J(psi_k)^T d_hat - B s_hat) / ||B_j||^2
+                   + w_hat_j u_jk,
+
+        is regressed on u_jk, both less their window means (the slow force the estimates
+        miss, constant over the window, drops out): z_jk = g_j u_jk + c_j + e_jk. g_j is what
+        actuator j gives per unit of its command: w_j if the others' estimates are right,
+        0 if j does not respond. Its standard error is sigma_j / sqrt(sum_k (u_jk - mean)^2),
+        sigma_j^2 the residuals' variance, times sqrt((1 + r) / (1 - r)) with r >= 0 the
+        product of the lag-1 autocorrelations of the residuals and of u_j (the AR(1)
+        approximation of serially correlated samples; the slow errors of the estimates make
+        the residuals so): it is small only when u_j has moved enough, against the noise of
+        the data themselves. The effective degrees of freedom are RESPONSE_STEPS (1 - r) /
+        (1 + r) - 2. Gains and errors are NaN and the degrees 0 until the window is full; the
+        error is infinite where u_j has not moved.
+
+        Returns
+        -------
+        gain, error, freedom : ndarray (m,)
+        """
+        if self._filled < RESPONSE_STEPS:
+            return np.full(self.m, np.nan), np.full(self.m, np.nan), np.zeros(self.m)
+        order = (np.arange(RESPONSE_STEPS) + self._filled) % RESPONSE_STEPS  # oldest first
+        w, U = self.rls.w, self._window_u[order]
+        error = (self._window_y[order] - self.B @ self._positions - (U * w) @ self.B.T
+                 - self._window_turn[order] @ self.rls.bias_state)
+        z = error @ self._project.T + U * w
+        du, dz = U - U.mean(axis=0), z - z.mean(axis=0)
+        energy = np.einsum("kj,kj->j", du, du)
+        moved = energy > 0.0
+        gain = np.divide(np.einsum("kj,kj->j", du, dz), energy, out=np.zeros(self.m),
+                         where=moved)
+        residual = dz - gain * du
+        # serially correlated residuals and command (AR(1) approximation, r their lag-1
+        # autocorrelations): the gain's variance is larger by (1 + r_e r_u) / (1 - r_e r_u)
+        # and the window holds RESPONSE_STEPS (1 - r_e r_u) / (1 + r_e r_u) independent
+        # samples; never counted as better than white
+        product = np.clip(_lag_correlation(residual) * _lag_correlation(du), 0.0, 1.0)
+        samples = RESPONSE_STEPS * (1.0 - product) / (1.0 + product)
+        variance = np.einsum("kj,kj->j", residual, residual) / (RESPONSE_STEPS - 2)
+        spread = np.divide(variance * RESPONSE_STEPS, energy * samples,
+                           out=np.full(self.m, np.inf), where=moved & (samples > 0.0))
+        return gain, np.sqrt(spread), samples - 2.0
+
+    def not_responding(self) -> np.ndarray:
+        """Actuators (m,) whose response gain is near 0 beyond doubt: the interval of t
+        standard errors about g_j lies within [-w_low, w_low], t the Student quantile of
+        1 - ``RESPONSE_ALPHA`` for the window's effective degrees of freedom
+        (:meth:`response`; two one-sided tests of |w_j| >= w_low, each rejected at
+        ``RESPONSE_ALPHA``). False for all until the window is full."""
+        gain, error, freedom = self.response()
+        usable = freedom > 0.0
+        quantile = stdtrit(np.where(usable, freedom, 1.0), 1.0 - RESPONSE_ALPHA)
+        return usable & (np.abs(gain) + quantile * error <= self.w_low)
+
     def _give_back(self, force: np.ndarray) -> None:
         """Add a force of the frame of y to both RLS's bias estimates (a stuck actuator's force
         leaves d_hat when its position is taken as given, and returns when it responds)."""
         self.rls.absorb(force)
         self.fast.absorb(force)
+
+
+def _lag_correlation(x: np.ndarray) -> np.ndarray:
+    """The lag-1 autocorrelation of each column of x (k, m), samples in time order (0 for a
+    column of zeros)."""
+    power = np.einsum("kj,kj->j", x, x)
+    lagged = np.einsum("kj,kj->j", x[1:], x[:-1])
+    return np.divide(lagged, power, out=np.zeros(x.shape[1]), where=power > 0.0)
 
 
 def make_estimator(B, settings: RLSSettings | None = None, w0=None, bounds=None):
