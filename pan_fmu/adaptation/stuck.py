@@ -249,8 +249,10 @@ class StuckActuatorRLS:
             self._sum[measure] += step + w[measure] * u[measure]
             self._count[measure] += 1.0
         self._quiet = np.where(fast <= self.w_low, self._quiet + 1.0, 0.0)
-        found = ~self.stuck & ((w <= self.w_low) | (falling & (
-            (self._quiet >= FAST_STEPS) | self.not_responding())))
+        decided = self._quiet >= FAST_STEPS
+        if falling.any():  # the response test decides only for a falling actuator
+            decided = decided | self.not_responding()
+        found = ~self.stuck & ((w <= self.w_low) | (falling & decided))
         if found.any():
             self.rls.theta[: self.m][found] = 0.0
             w = self.rls.w
