@@ -46,7 +46,7 @@ def metric_names(scenario: str) -> tuple[str, ...]:
 
 def headlines(scenario: str) -> tuple[Headline, ...]:
     """The metrics of the report: tracking error, the faults' effect, bound violations,
-    identification."""
+    identification (of every estimate of the run, and of the faulty actuators' own)."""
     return (
         *(Headline(f"iae {field}", f"IAE {label}", unit) for field, label, unit in
           TRACKED[scenario]),
@@ -54,6 +54,7 @@ def headlines(scenario: str) -> tuple[Headline, ...]:
         Headline("deviation back max (s)", "fault's effect over after", "s"),
         Headline("violations", "bound violations", "commands"),
         Headline("identified max (s)", "identification time", "s"),
+        Headline("actuator identified max (s)", "faulty actuator identified", "s"),
     )
 
 
