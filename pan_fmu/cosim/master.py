@@ -12,9 +12,11 @@ value also reaches the FMUs behind a chain of direct feedthrough. Communication 
   have just produced.
 
 Per FMU and step there is one vectorised ``fmi2SetReal`` (connected inputs) and one
-``fmi2GetReal`` (connected and recorded real outputs), on buffers allocated once, made through
-the ctypes functions FMPy has typed (``FMU2Slave.dll``) without FMPy's per-call wrapper, whose
-status check is done here. An FMU call
+``fmi2GetReal`` (connected and recorded real outputs), on buffers allocated once. The steps are
+made by the compiled stepper of :mod:`pan_fmu.cosim.stepper` (C, the same calls on the same
+buffers), or where it cannot be compiled by :func:`_python_steps`, through the ctypes functions
+FMPy has typed (``FMU2Slave.dll``) without FMPy's per-call wrapper, whose status check is done
+here; both give the same bits. An FMU call
 that fails stops the run with a :class:`CosimError` naming the FMU, the call and the time; it
 carries the rows recorded so far in ``.result``.
 """
