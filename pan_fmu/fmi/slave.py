@@ -469,12 +469,12 @@ class BlockSlave(Fmi2Slave):
     def _non_finite_outputs(self, outputs) -> list[str]:
         """The elements of the block's Real outputs that are NaN or Inf."""
         bad = []
-        for name, _, real in self._step_outputs:
+        for name, array, real in self._step_outputs:
             if real:
                 value = getattr(outputs, name)
                 value = value.ravel() if isinstance(value, np.ndarray) else np.ravel(value)
                 if not all_finite(value):
-                    bad += _non_finite_elements(name, value.reshape(self.values[name].shape))
+                    bad += _non_finite_elements(name, value.reshape(array.shape))
         return bad
 
     def _write_outputs(self, outputs) -> None:
