@@ -138,9 +138,9 @@ class AdaptiveAllocator:
         Jacobi one step later, a yaw of at most r h off).
         """
         t, h = as_step(t, h)
-        if self.adaptive:
-            self.estimator.update(self.history[0], y, psi)
-        w_hat = self.estimator.w  # a copy of the estimate
+        # a copy of the estimate
+        w_hat = (self.estimator.update(self.history[0], y, psi) if self.adaptive
+                 else self.estimator.w)
         s_hat = self.estimator.positions
         if any(s_hat.tolist()):  # the stuck actuators' force is given: allocate the rest
             v = np.asarray(v, dtype=float) - self.allocator.B @ s_hat

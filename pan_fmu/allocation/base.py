@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import math
 from collections import OrderedDict
-from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -60,8 +59,7 @@ class AllocationResult(NamedTuple):
         return STATUS_CODES[self.status]
 
 
-@dataclass(frozen=True, slots=True)
-class Factorisation:
+class Factorisation(NamedTuple):
     """SVD-based factors of ``B_f = B diag(w)``, computed once per ``w``.
 
     Attributes
@@ -83,13 +81,15 @@ class Factorisation:
     rank: int
 
 
-def factorise(Bf: np.ndarray) -> Factorisation:
-    """Return the :class:`Factorisation` of ``Bf`` from one full SVD.
+def factorise(B: np.ndarray, w: np.ndarray) -> Factorisation:
+    """Return the :class:`Factorisation` of ``B diag(w)`` from one full SVD.
 
     Parameters
     ----------
-    Bf : ndarray, shape (n, m)
-        Effective control matrix ``B diag(w)``.
+    B : ndarray, shape (n, m)
+        Control matrix.
+    w : ndarray, shape (m,)
+        Effectiveness, finite.
 
     Returns
     -------
@@ -97,17 +97,17 @@ def factorise(Bf: np.ndarray) -> Factorisation:
 
     Examples
     --------
-    >>> f = factorise(np.array([[1.0, 1.0, 0.0]]))
+    >>> f = factorise(np.array([[1.0, 1.0, 1.0]]), np.array([1.0, 1.0, 0.0]))
     >>> f.rank, f.null.shape
     (1, (3, 2))
     """
-    pinv, null, rank = svd_factors(Bf)
-    return Factorisation(Bf=Bf, pinv=pinv, null=null, rank=int(rank))
+    return Factorisation(*svd_factors(B, w))
 
 
 @jit
-def svd_factors(Bf):
-    """``(pinv, null, rank)`` of ``Bf`` from one full SVD (compiled with the kernels)."""
+def svd_factors(B, w):
+    """``(B diag(w), pinv, null, rank)`` from one full SVD (compiled with the kernels)."""
+    Bf = B * w
     U, S, Vt = svd(Bf)
     tol = np.inf
     if S.size > 0 and S[0] > 0.0:
@@ -115,7 +115,7 @@ def svd_factors(Bf):
     rank = np.count_nonzero(S > tol)
     pinv = matmul(Vt[:rank].T / S[:rank], np.ascontiguousarray(U[:, :rank].T))
     null = np.ascontiguousarray(Vt[rank:].T)
-    return pinv, null, rank
+    return Bf, pinv, null, int(rank)
 
 
 def box_origin(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -309,7 +309,7 @@ class Allocator:
             return fac
         if not all_finite(w):
             return None
-        fac = factorise(self.B * w)
+        fac = factorise(self.B, w)
         self._cache[key] = fac
         if len(self._cache) > self.cache_size:
             self._cache.popitem(last=False)

@@ -44,11 +44,11 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import json
-import math
 import threading
 import warnings
 import weakref
 from functools import partial
+from math import isfinite
 from typing import Any, ClassVar
 from xml.etree.ElementTree import Element, SubElement
 
@@ -58,7 +58,6 @@ from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real, String
 
-from pan_fmu.blocks import all_finite
 from pan_fmu.fmi.state import StateError, decode, encode
 from pan_fmu.units import UNITS, unit_definition
 
@@ -157,6 +156,12 @@ def _non_finite_elements(name: str, value: np.ndarray) -> list[str]:
     """The structured names of the NaN or Inf elements of the array variable ``name``."""
     finite = np.isfinite(value)
     return [element for element, index in element_names(name, value.shape) if not finite[index]]
+
+
+def _finite(value: Any) -> bool:
+    """Whether every element of a block's Real output (an array or a number) is finite."""
+    flat = value.ravel() if type(value) is np.ndarray else np.ravel(value)
+    return all(map(isfinite, flat.tolist()))
 
 
 def _variable_type(value: np.ndarray) -> type:
@@ -404,7 +409,11 @@ class BlockSlave(Fmi2Slave):
             self.block = None
             self.log(f"invalid parameter: {problem}", Fmi2Status.error)
             return
-        self._write_outputs(self.block.outputs)
+        bad = self._write_outputs(self.block.outputs)
+        if bad:
+            self.block = None
+            self.failure = "the start outputs are not finite"
+            self.log(f"the start outputs are not finite: {', '.join(bad)}", Fmi2Status.error)
 
     def _non_finite_parameters(self) -> str | None:
         bad = [element for name in self.parameter_names if self.values[name].dtype.kind == "f"
@@ -422,7 +431,7 @@ class BlockSlave(Fmi2Slave):
         except Exception as exc:  # the FMU boundary: report, never raise into the host
             self.log(f"t = {current_time:g} s: step failed, outputs held: {exc}", Fmi2Status.error)
             return True
-        bad = self._non_finite_outputs(outputs)
+        bad = self._write_outputs(outputs)
         if bad:
             self.failure = (f"stopped at t = {current_time:g} s, where the state of "
                             f"{type(self.block).__name__} stopped being finite")
@@ -430,8 +439,6 @@ class BlockSlave(Fmi2Slave):
             self.log(f"t = {current_time:g} s: step of h = {step_size:g} s: the state of the "
                      f"block is no longer finite ({', '.join(bad)}); outputs held at their last "
                      "finite values", Fmi2Status.error)
-            return True
-        self._write_outputs(outputs)
         return True
 
     def _block_inputs(self, t: float) -> dict[str, Any]:
@@ -441,9 +448,9 @@ class BlockSlave(Fmi2Slave):
         for name, array, flat, scalar in self._step_inputs:
             if scalar:
                 value = array.item()
-                finite = math.isfinite(value)
+                finite = isfinite(value)
             else:
-                finite = all_finite(flat)
+                finite = all(map(isfinite, flat.tolist()))
                 value = array.copy() if finite else None
             if finite:
                 self.last_finite[name] = value
@@ -466,21 +473,19 @@ class BlockSlave(Fmi2Slave):
                      "finite value", Fmi2Status.warning)
         return value.item() if value.ndim == 0 else value.copy()
 
-    def _non_finite_outputs(self, outputs) -> list[str]:
-        """The elements of the block's Real outputs that are NaN or Inf."""
-        bad = []
-        for name, array, real in self._step_outputs:
-            if real:
-                value = getattr(outputs, name)
-                value = value.ravel() if isinstance(value, np.ndarray) else np.ravel(value)
-                if not all_finite(value):
-                    bad += _non_finite_elements(name, value.reshape(array.shape))
+    def _write_outputs(self, outputs) -> list[str]:
+        """Copy the block's output tuple (fields named as the outputs) into the variables, if
+        every element of its Real outputs is finite; else write nothing and return the NaN or
+        Inf elements' names."""
+        pairs = [(array, getattr(outputs, name)) for name, array, _ in self._step_outputs]
+        bad = [element for (name, array, real), (_, value) in zip(self._step_outputs, pairs,
+                                                                 strict=True)
+               if real and not _finite(value)
+               for element in _non_finite_elements(name, np.reshape(value, array.shape))]
+        if not bad:
+            for array, value in pairs:
+                array[...] = value
         return bad
-
-    def _write_outputs(self, outputs) -> None:
-        """Copy the block's output tuple (fields named as the outputs) into the variables."""
-        for name, array, _ in self._step_outputs:
-            array[...] = getattr(outputs, name)
 
     # --- FMU state ------------------------------------------------------------------------------
 
