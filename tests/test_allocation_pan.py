@@ -269,6 +269,6 @@ def test_a_copy_of_the_package_with_the_cache_files_loads_the_compiled_kernels(t
                           capture_output=True, text=True, check=True, env=_default_jit())
     counts = {name: (int(hits), int(misses))
               for name, hits, misses in map(str.split, proc.stdout.splitlines())}
-    assert {"pan_kernel", "rls_step", "svd_factors", "clipped_answer", "excited",
+    assert {"pan_kernel", "rls_step", "svd_factors", "clipped_answer", "excited", "pan_rls_step",
             "vessel_rk4"} <= set(counts)
     assert all(misses == 0 and hits >= 1 for hits, misses in counts.values()), counts

@@ -2,7 +2,8 @@
 
 Each fast path is checked against the plain NumPy expression of the same quantity, written out
 here as the oracle: the LAPACK calls, the finiteness test, the excitation's box search and the
-metrics' single evaluation of the references. Every one does the same arithmetic as before, so
+metrics' single evaluation of the references, and the adaptive step of PAN in one compiled
+call. Every one does the same arithmetic as before, so
 the closed loop's results are unchanged to the last bit.
 """
 
@@ -12,7 +13,8 @@ import numpy as np
 import pytest
 
 from pan_fmu import lapack
-from pan_fmu.adaptation.estimation import max_step_in_box
+from pan_fmu.adaptation.adaptive import AdaptiveAllocator
+from pan_fmu.adaptation.estimation import RLSSettings, max_step_in_box
 from pan_fmu.blocks import all_finite, as_scalar, as_vector
 from pan_fmu.loop import simulate_loop
 from pan_fmu.scenarios import VesselScenario
@@ -99,3 +101,90 @@ def test_summarize_evaluates_each_reference_once_with_the_same_metrics():
     recovery = metrics.recovery_times(result, tracked, faults, events, scenario.recovery_tol)
     peaks = metrics.fault_peaks(result, tracked, faults, events)
     assert [fast["tracking back 1 (s)"], fast["tracking peak 1"]] == [recovery[0], peaks[0]]
+
+
+def _twins(B, umin, umax, **settings):
+    """An adaptive allocator whose steps are one compiled call, and its twin that calls the
+    parts one by one."""
+    fused = AdaptiveAllocator(B, umin, umax, **settings)
+    parts = AdaptiveAllocator(B, umin, umax, **settings)
+    parts.fused = False
+    assert fused.fused
+    return fused, parts
+
+
+def _state(alloc: AdaptiveAllocator) -> list:
+    est, allocator = alloc.estimator, alloc.allocator
+    fac = allocator.last_factorisation
+    return [*alloc.outputs, est.theta, est.P, est.jump_count, est.resets, allocator.u_prev,
+            fac.Bf, fac.pinv, fac.null, fac.rank, list(allocator._cache), list(alloc.history)]
+
+
+def _assert_same(a: list, b: list) -> None:
+    assert len(a) == len(b)
+    for x, y in zip(a, b, strict=True):
+        if isinstance(x, list):
+            _assert_same(x, y)
+        else:
+            assert np.asarray(x).tobytes() == np.asarray(y).tobytes(), (x, y)
+
+
+def _demands(reach: np.ndarray, steps: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(v, y) pairs that take every way through a step: ordinary, infeasible (scaled) and
+    out-of-range demands, NaN and Inf in v and y, a y of 1e308 that makes the estimate NaN,
+    and a silent y that drives the estimate to 0 (then PAN's fallback (44)). The estimate
+    overflows where 1e308 / max|B| does. ``reach``: the largest force along each axis."""
+    n, pairs = reach.size, []
+    for k in range(steps):
+        v = RNG.normal(size=n) * reach * (0.1 if k % 7 else 2.0)
+        y = RNG.normal(size=n) * reach * 0.1
+        if k % 23 == 5:
+            v[0] = np.nan
+        if k % 29 == 11:
+            y[-1] = np.inf
+        if 40 <= k < 80:
+            y = np.zeros(n)  # silent: every estimate falls towards 0
+        pairs.append((v, y))
+    pairs.append((np.ones(n), np.full(n, 1e308)))  # the estimate overflows to NaN
+    pairs += [(np.ones(n), np.ones(n))] * 3
+    return pairs
+
+
+@pytest.mark.parametrize("case", ["scalar", "vessel", "vessel-stalls"])
+def test_the_fused_adaptive_step_is_the_parts_step_bit_for_bit(case):
+    """The adaptive step of PAN in one compiled call against its parts called one by one: every
+    output, the estimator's state, the allocator's command memory, factorisation and cache."""
+    scenario = VesselScenario()
+    if case == "scalar":
+        B, umin, umax = np.full((1, 3), 0.5), -5.0, 5.0
+        settings = {"excitation": 0.2,
+                    "rls": RLSSettings(p0=100.0, p_max=100.0, estimate_bias=True)}
+    else:
+        B, umin, umax = scenario.B_matrix, scenario.umin, scenario.umax
+        settings = {"excitation": 0.1, "excitation_period": 5.57,
+                    "rls": RLSSettings(forgetting=0.99, p0=10.0, p_min=1e-3, p_max=10.0,
+                                       jump_threshold=0.3, estimate_bias=True, bias_drift=0.5)}
+    if case == "vessel-stalls":
+        settings["max_steps"] = 1  # PAN stops after one step: the exact LP finishes
+    fused, parts = _twins(B, umin, umax, **settings)
+    statuses = set()
+    reach = np.abs(B) @ (np.maximum(np.abs(umin), np.abs(umax)) * np.ones(B.shape[1]))
+    for k, (v, y) in enumerate(_demands(reach, 160)):
+        with np.errstate(all="ignore"):
+            statuses.add(fused.step(0.1 * k, 0.1, v, y).status)
+            parts.step(0.1 * k, 0.1, v, y)
+        _assert_same(_state(fused), _state(parts))
+    assert statuses == {0, 1, 2, 3}
+    assert np.isnan(fused.estimator.theta).any()  # the last steps ran on a NaN estimate
+
+
+def test_the_fused_step_covers_pan_with_the_papers_estimator_only():
+    B, lo, hi = np.ones((1, 3)), -1.0, 1.0
+    assert AdaptiveAllocator(B, lo, hi).fused
+    assert not AdaptiveAllocator(B, lo, hi, adaptive=False).fused
+    assert not AdaptiveAllocator(B, lo, hi, method="qp").fused
+    assert not AdaptiveAllocator(B, lo, hi, rate_max=1.0, dt=0.1).fused
+    assert not AdaptiveAllocator(B, lo, hi, rls=RLSSettings(estimator="stuck")).fused
+    vessel = VesselScenario()
+    earth = RLSSettings(estimate_bias=True, bias_frame="earth")
+    assert not AdaptiveAllocator(vessel.B_matrix, vessel.umin, vessel.umax, rls=earth).fused

@@ -31,6 +31,7 @@ from typing import NamedTuple
 import numpy as np
 
 from pan_fmu.adaptation.estimation import NullSpaceExcitation, RLSSettings
+from pan_fmu.adaptation.fused import covers, fused_step
 from pan_fmu.adaptation.stuck import make_estimator
 from pan_fmu.allocation import STATUS_CODES, make_allocator
 from pan_fmu.blocks import as_step
@@ -110,6 +111,9 @@ class AdaptiveAllocator:
         )
         if int(measurement_delay) != measurement_delay or measurement_delay < 1:
             raise ValueError(f"measurement_delay must be an integer >= 1, got {measurement_delay}")
+        #: the steps are made by one compiled call (:mod:`pan_fmu.adaptation.fused`): the same
+        #: numbers as the step's calls one by one
+        self.fused = self.adaptive and covers(self.allocator, self.estimator)
         start = np.zeros(self.m)
         self.history = deque([start] * int(measurement_delay), maxlen=int(measurement_delay))
         self._outputs = AllocatorOutputs(start, self.estimator.w, 0, 0, self.estimator.positions)
@@ -138,6 +142,20 @@ class AdaptiveAllocator:
         Jacobi one step later, a yaw of at most r h off).
         """
         t, h = as_step(t, h)
+        if self.fused:
+            w_hat, result, u = fused_step(self.allocator, self.estimator, self.excitation,
+                                          self.history[0], t + h, v, y)
+        else:
+            w_hat, result, u = self._parts_step(t, h, v, y, psi)
+        s_hat = self.estimator.positions
+        self.history.append(u)
+        self._outputs = AllocatorOutputs(u, w_hat, STATUS_CODES[result.status], result.iterations,
+                                         s_hat)
+        return self._outputs
+
+    def _parts_step(self, t: float, h: float, v, y, psi: float | None):
+        """``(w_hat, result, u)`` of :meth:`step`, its parts called one by one: the update,
+        the allocation of v - B s_hat, the excitation."""
         # a copy of the estimate
         w_hat = (self.estimator.update(self.history[0], y, psi) if self.adaptive
                  else self.estimator.w)
@@ -149,7 +167,4 @@ class AdaptiveAllocator:
         if self.excitation.enabled and result.status != "invalid-input":
             # along the null space of B diag(w_hat) the allocator has just used
             u, _ = self.excitation.excite(t + h, u, self.allocator.last_factorisation.null)
-        self.history.append(u)
-        self._outputs = AllocatorOutputs(u, w_hat, STATUS_CODES[result.status], result.iterations,
-                                         s_hat)
-        return self._outputs
+        return w_hat, result, u

@@ -378,6 +378,12 @@ class NullSpaceExcitation:
         """False when the amplitude is 0."""
         return self.amplitude > 0.0
 
+    @property
+    def arguments(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+        """The multi-sine's arguments of :func:`excited` (scale, omega, phase) and
+        :attr:`enabled`."""
+        return self._scale, self._omega, self._phase, self.enabled
+
     def signal(self, t: float) -> np.ndarray:
         """The raw multi-sine s(t), before projection."""
         return multisine(float(t), self._scale, self._omega, self._phase)

@@ -309,7 +309,21 @@ class Allocator:
             return fac
         if not all_finite(w):
             return None
-        fac = factorise(self.B, w)
+        return self._remember(key, factorise(self.B, w))
+
+    def _factorised(self, w: np.ndarray, factors: tuple) -> Factorisation:
+        """The factorisation of the finite ``w`` as :meth:`_factor` gives it, ``factors`` (the
+        result of :func:`svd_factors` for this ``w``, computed by the caller) where the cache
+        has none."""
+        key = w.tobytes()
+        fac = self._cache.get(key)
+        if fac is not None:
+            self._cache.move_to_end(key)
+            return fac
+        return self._remember(key, Factorisation(*factors))
+
+    def _remember(self, key: bytes, fac: Factorisation) -> Factorisation:
+        """Cache ``fac`` under ``key``, dropping the least recently used beyond the size."""
         self._cache[key] = fac
         if len(self._cache) > self.cache_size:
             self._cache.popitem(last=False)
@@ -461,6 +475,14 @@ def is_scaled_down(v: np.ndarray, achieved: np.ndarray, effect: np.ndarray) -> b
 
 
 @jit
+def is_exact(v: np.ndarray, achieved: np.ndarray) -> bool:
+    """Whether ``achieved`` equals ``v`` as :func:`exact_status` judges it (compiled with the
+    kernels)."""
+    errors = np.abs(achieved - v)
+    return not np.isnan(errors.sum()) and errors.max() <= EXACT_RTOL * np.abs(v).max()
+
+
+@jit
 def clipped_answer(u, Bf, lo, hi, v):
     """``u`` put into the box and its residual judged: ``(u, achieved, finite, exact)``.
 
@@ -471,9 +493,7 @@ def clipped_answer(u, Bf, lo, hi, v):
     finite = np.isfinite(u).all()
     u = np.minimum(np.maximum(u if finite else np.zeros_like(u), lo), hi)
     achieved = matvec(Bf, u)
-    errors = np.abs(achieved - v)
-    exact = not np.isnan(errors.sum()) and errors.max() <= EXACT_RTOL * np.abs(v).max()
-    return u, achieved, finite, exact
+    return u, achieved, finite, is_exact(v, achieved)
 
 
 def verified(u: np.ndarray, status: str, Bf: np.ndarray, lo: np.ndarray, hi: np.ndarray,
@@ -495,10 +515,17 @@ def verified(u: np.ndarray, status: str, Bf: np.ndarray, lo: np.ndarray, hi: np.
     'fallback'
     """
     u, achieved, finite, exact = clipped_answer(np.ascontiguousarray(u, dtype=float), Bf, lo, hi, v)
+    return u, achieved, earned_status(status, finite, exact, v, achieved, Bf, lo, hi)
+
+
+def earned_status(status: str, finite: bool, exact: bool, v: np.ndarray, achieved: np.ndarray,
+                  Bf: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> str:
+    """The status of :func:`verified`, from the claimed ``status`` and what
+    :func:`clipped_answer` found (``finite``, ``exact``, ``achieved``)."""
     if status == "invalid-input":
-        return u, achieved, status
+        return status
     if exact:
-        return u, achieved, "exact"
+        return "exact"
     if finite and status == "scaled" and is_scaled_down(v, achieved, Bf @ box_origin(lo, hi)):
-        return u, achieved, "scaled"
-    return u, achieved, "fallback"
+        return "scaled"
+    return "fallback"

@@ -86,8 +86,14 @@ class PANAllocator(Allocator):
             v, fac.Bf, fac.pinv, fac.null, lo, hi, self.literal, self.max_steps, u, achieved,
             self._work,
         )
+        return self._answer(code == _search.EXACT and exact_status(v, achieved) != "exact",
+                            code, steps, u, v, fac, lo, hi)
+
+    def _answer(self, inexact: bool, code: int, steps: int, u, v, fac: Factorisation, lo, hi):
+        """The kernel's answer as ``(u, status, iterations)``: its own, or a rescue where it
+        says so (or where ``inexact``: the kernel's exact answer misses v by rounding)."""
         status = _STATUS.get(code)
-        if status == "exact" and exact_status(v, achieved) != "exact":
+        if inexact:
             code = _search.STALLED  # rounding left the residual above the tolerance: the LP
         elif status is not None:
             return u, status, steps

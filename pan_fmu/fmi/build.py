@@ -27,6 +27,7 @@ import warnings
 import zipfile
 from pathlib import Path
 
+import numpy as np
 from pythonfmu.builder import FmuBuilder
 
 from pan_fmu import compiled
@@ -52,18 +53,23 @@ def kernel_cache() -> list[Path]:
     """Compile the kernels for the argument types the FMUs call them with; their cache files.
 
     Runs a few steps of both scenarios' closed loops (every kernel, with the types a slave
-    passes) and returns :func:`pan_fmu.compiled.cache_files`: shipped in an FMU, they let its
+    passes), and PAN's search on its own (which an adaptive PAN runs inside the fused step,
+    :mod:`pan_fmu.adaptation.fused`, and PAN without adaptation or with rate limits calls
+    itself), and returns :func:`pan_fmu.compiled.cache_files`: shipped in an FMU, they let its
     copy of the package load the compiled kernels instead of running them uncompiled. Empty
     without numba.
     """
     if not compiled.COMPILED:
         return []
+    from pan_fmu.allocation import make_allocator
     from pan_fmu.loop import simulate_loop
     from pan_fmu.scenarios import SCENARIOS
 
     for scenario in (SCENARIOS["scalar"](), SCENARIOS["vessel"]()):
         for method in ("pan", "qp"):
             simulate_loop(scenario, method, stop_time=5 * scenario.step)
+        B = scenario.B_matrix
+        make_allocator("pan", B, scenario.umin, scenario.umax).allocate(np.zeros(B.shape[0]))
     return compiled.cache_files()
 
 
