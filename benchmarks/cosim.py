@@ -1,6 +1,8 @@
 """Wall time and real-time factor of each scenario through each co-simulation engine.
 
-Engines, on the same ``.ssp`` archive of ``pan-fmu build`` (or one built on the fly):
+Engines, on the ``.ssp`` archive of ``pan-fmu build`` (or one built on the fly), packed for the
+engine's algorithm (the allocator's ``measurement_delay``: 1 under Gauss-Seidel, 3 under Jacobi,
+the in-process loop's):
 
 * ``ours``: :func:`pan_fmu.cosim.simulate`, Jacobi and Gauss-Seidel; ``ours-py``, the same
   with its steps in Python (``PAN_FMU_NATIVE_MASTER=0``: as where no C compiler is found);
@@ -26,8 +28,10 @@ columns compare what is left, the cost of the steps, with the loop's. Usage::
 from __future__ import annotations
 
 import argparse
+import atexit
 import multiprocessing
 import os
+import shutil
 import statistics
 import sys
 import tempfile
@@ -100,17 +104,27 @@ def _default_step(ssp: str) -> float:
         return read_ssp(ssp, folder).step_size
 
 
-def _archives(build: Path) -> dict[str, Path]:
-    """``build/<scenario>.ssp``, built into a temporary folder when missing."""
-    found = {name: build / f"{name}.ssp" for name in ("scalar", "vessel")}
-    if all(p.is_file() for p in found.values()):
-        return found
-    from pan_fmu.build import build_all
+def _archives(build: Path) -> dict[tuple[str, str], Path]:
+    """``(scenario, algorithm) -> archive``: ``build/<scenario>.ssp`` (``pan-fmu build``'s, its
+    allocator's ``measurement_delay`` that of Gauss-Seidel) for Gauss-Seidel, and the same FMUs
+    packed for Jacobi (``measurement_delay`` 3) in a temporary folder, so that every engine's
+    allocator pairs each y with the command that produced it, as the in-process loop of the
+    same algorithm does; all built into a temporary folder when ``build`` has none."""
     from pan_fmu.cosim.scenario_systems import pack_scenarios
 
     folder = Path(tempfile.mkdtemp(prefix="pan_fmu_bench_"))
-    build_all(folder / "fmus")
-    return {p.stem: p for p in pack_scenarios(folder / "fmus", folder)}
+    atexit.register(shutil.rmtree, folder, True)
+    fmus = build / "fmus"
+    found = {(name, "gauss-seidel"): build / f"{name}.ssp" for name in ("scalar", "vessel")}
+    if not (all(p.is_file() for p in found.values()) and fmus.is_dir()):
+        from pan_fmu.build import build_all
+
+        fmus = folder / "fmus"
+        build_all(fmus)
+        found = {(p.stem, "gauss-seidel"): p
+                 for p in pack_scenarios(fmus, folder / "gauss-seidel", "gauss-seidel")}
+    return found | {(p.stem, "jacobi"): p
+                    for p in pack_scenarios(fmus, folder / "jacobi", "jacobi")}
 
 
 ENGINES = [("ours", "jacobi"), ("ours", "gauss-seidel"), ("ours-py", "gauss-seidel"),
@@ -141,10 +155,10 @@ def main(argv: list[str] | None = None) -> int:
             runs, setups = [], []
             for _ in range(args.repeats):
                 try:
-                    runs.append(_isolated(_timed, engine, str(archives[scenario]), scenario,
-                                          stop, algorithm))
-                    setups.append(_isolated(_timed, engine, str(archives[scenario]), scenario,
-                                            model.step, algorithm))
+                    archive = str(archives[scenario, algorithm])
+                    runs.append(_isolated(_timed, engine, archive, scenario, stop, algorithm))
+                    setups.append(_isolated(_timed, engine, archive, scenario, model.step,
+                                            algorithm))
                 except Exception as error:  # an engine that cannot run this archive
                     print(f"{scenario} {engine}: cannot run ({error})", file=sys.stderr)
                     break

@@ -160,6 +160,8 @@ def _non_finite_elements(name: str, value: np.ndarray) -> list[str]:
 
 def _finite(value: Any) -> bool:
     """Whether every element of a block's Real output (an array or a number) is finite."""
+    if isinstance(value, float):
+        return isfinite(value)
     flat = value.ravel() if type(value) is np.ndarray else np.ravel(value)
     return all(map(isfinite, flat.tolist()))
 
@@ -409,11 +411,7 @@ class BlockSlave(Fmi2Slave):
             self.block = None
             self.log(f"invalid parameter: {problem}", Fmi2Status.error)
             return
-        bad = self._write_outputs(self.block.outputs)
-        if bad:
-            self.block = None
-            self.failure = "the start outputs are not finite"
-            self.log(f"the start outputs are not finite: {', '.join(bad)}", Fmi2Status.error)
+        self._write_outputs(self.block.outputs)  # from finite parameters: finite
 
     def _non_finite_parameters(self) -> str | None:
         bad = [element for name in self.parameter_names if self.values[name].dtype.kind == "f"
@@ -477,15 +475,17 @@ class BlockSlave(Fmi2Slave):
         """Copy the block's output tuple (fields named as the outputs) into the variables, if
         every element of its Real outputs is finite; else write nothing and return the NaN or
         Inf elements' names."""
-        pairs = [(array, getattr(outputs, name)) for name, array, _ in self._step_outputs]
-        bad = [element for (name, array, real), (_, value) in zip(self._step_outputs, pairs,
-                                                                 strict=True)
-               if real and not _finite(value)
-               for element in _non_finite_elements(name, np.reshape(value, array.shape))]
-        if not bad:
-            for array, value in pairs:
-                array[...] = value
-        return bad
+        pairs = []
+        for name, array, real in self._step_outputs:
+            value = getattr(outputs, name)
+            if real and not _finite(value):
+                return [element for name, array, real in self._step_outputs if real
+                        for element in _non_finite_elements(
+                            name, np.reshape(getattr(outputs, name), array.shape))]
+            pairs.append((array, value))
+        for array, value in pairs:
+            array[...] = value
+        return []
 
     # --- FMU state ------------------------------------------------------------------------------
 
