@@ -303,9 +303,8 @@ class Allocator:
     def _factor(self, w: np.ndarray) -> Factorisation | None:
         """Return the factorisation for ``w`` (cached), or None if ``w`` is not finite."""
         key = w.tobytes()
-        fac = self._cache.get(key)
+        fac = self._cached(key)
         if fac is not None:
-            self._cache.move_to_end(key)  # least recently used goes first
             return fac
         if not all_finite(w):
             return None
@@ -316,11 +315,15 @@ class Allocator:
         result of :func:`svd_factors` for this ``w``, computed by the caller) where the cache
         has none."""
         key = w.tobytes()
+        fac = self._cached(key)
+        return self._remember(key, Factorisation(*factors)) if fac is None else fac
+
+    def _cached(self, key: bytes) -> Factorisation | None:
+        """The cached factorisation under ``key`` (now the most recently used), or None."""
         fac = self._cache.get(key)
         if fac is not None:
-            self._cache.move_to_end(key)
-            return fac
-        return self._remember(key, Factorisation(*factors))
+            self._cache.move_to_end(key)  # least recently used goes first
+        return fac
 
     def _remember(self, key: bytes, fac: Factorisation) -> Factorisation:
         """Cache ``fac`` under ``key``, dropping the least recently used beyond the size."""

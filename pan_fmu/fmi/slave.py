@@ -58,6 +58,7 @@ from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real, String
 
+from pan_fmu.blocks import all_finite
 from pan_fmu.fmi.state import StateError, decode, encode
 from pan_fmu.units import UNITS, unit_definition
 
@@ -162,8 +163,7 @@ def _finite(value: Any) -> bool:
     """Whether every element of a block's Real output (an array or a number) is finite."""
     if isinstance(value, float):
         return isfinite(value)
-    flat = value.ravel() if type(value) is np.ndarray else np.ravel(value)
-    return all(map(isfinite, flat.tolist()))
+    return all_finite(value.ravel() if type(value) is np.ndarray else np.ravel(value))
 
 
 def _variable_type(value: np.ndarray) -> type:
@@ -448,7 +448,7 @@ class BlockSlave(Fmi2Slave):
                 value = array.item()
                 finite = isfinite(value)
             else:
-                finite = all(map(isfinite, flat.tolist()))
+                finite = all_finite(flat)
                 value = array.copy() if finite else None
             if finite:
                 self.last_finite[name] = value
