@@ -30,9 +30,16 @@
  * 5. Variables without Python. PythonFMU answers every fmi2Get/SetReal and Integer with a call
  *    into the Python slave (the GIL, lists of Python numbers, the slave's lookup), several us
  *    of a step that is often not much longer. Right after each fmi2Instantiate and fmi2Reset
- *    the front asks the slave where its variables live (pan_fmu.fmi.slave.claim_memory_table)
+ *    the front asks the slave where its variables live (pan_fmu.fmi.slave.claim_native)
  *    and answers those calls from that table, in place, when every value reference of the call
  *    has an entry; any other call goes to PythonFMU as before (see MEMORY_ACCESS).
+ * 6. Steps without PythonFMU's call. PythonFMU's fmi2DoStep calls the slave's do_step by name
+ *    and then walks its log queue, through about 1 us of argument building and lookups per
+ *    call. Together with the memory table the front takes the slave's front_step, a bound
+ *    method, and answers fmi2DoStep by calling it with two floats; it hands the messages the
+ *    step logged to the host as PythonFMU would, returns fmi2Discard when do_step returned
+ *    False, and answers fmi2LastSuccessfulTime and fmi2Terminated for the steps it made (see
+ *    native_step()).
  */
 
 #define _GNU_SOURCE
@@ -67,8 +74,14 @@ enum { MEMORY_REAL = 1, MEMORY_INTEGER = 2, MEMORY_SETTABLE = 4 };
 
 typedef struct {
     fmi2Component inner;
+    char* name; /* the instance name, for the messages of native steps */
     MemoryEntry* memory; /* the slave's memory table, or NULL: every call goes through Python */
     size_t memory_count;
+    void* step; /* the slave's front_step (a new reference), or NULL: PythonFMU's fmi2DoStep */
+    const struct PythonAPI* python; /* the running Python that step belongs to */
+    fmi2Boolean stepped; /* a native step was made: the two below answer the status inquiries */
+    fmi2Real last_time; /* fmi2LastSuccessfulTime */
+    fmi2Boolean terminated; /* fmi2Terminated: the slave's do_step returned False */
     const fmi2CallbackFunctions* host;
     fmi2CallbackFunctions callbacks; /* passed to the inner binary; outlives every call */
     fmi2Boolean loggingOn;
@@ -189,9 +202,10 @@ typedef struct {
     char libpython[PATH_MAX];   /* the library that was loaded */
 } PythonChoice;
 
-/* Python's C API, resolved in the loaded libpython (legacy configuration API: exported by
- * CPython 3.8-3.13, no Python headers needed to build the front) */
-typedef struct {
+/* Python's C API, resolved in the loaded libpython by python_bootstrap(), or in the process
+ * once Python runs by running_python() (legacy configuration API: every function is exported
+ * by CPython 3.8-3.13, no Python headers needed to build the front) */
+typedef struct PythonAPI {
     int (*IsInitialized)(void);
     const char* (*GetVersion)(void);
     wchar_t* (*DecodeLocale)(const char*, size_t*);
@@ -206,6 +220,23 @@ typedef struct {
     void (*DecRef)(void*);
     int* IgnoreEnvironment;
     int* UTF8Mode;
+    /* used once Python runs, by sections 5 and 6 */
+    int (*GILEnsure)(void);
+    void (*GILRelease)(int);
+    void* (*DictItem)(void*, const char*);
+    void* (*Attribute)(void*, const char*);
+    void* (*CallObject)(void*, void*);
+    void* (*Call2)(void*, ...);
+    int (*AsBytes)(void*, char**, ssize_t*);
+    void* (*TupleItem)(void*, ssize_t);
+    ssize_t (*ListSize)(void*);
+    void* (*ListItem)(void*, ssize_t);
+    long (*AsLong)(void*);
+    void* (*Float)(double);
+    int (*IsTrue)(void*);
+    void (*IncRef)(void*);
+    void (*Clear)(void);
+    void* None;
 } PythonAPI;
 
 static int python_api(void* library, PythonAPI* api)
@@ -226,6 +257,22 @@ static int python_api(void* library, PythonAPI* api)
     RESOLVE(DecRef, "Py_DecRef");
     RESOLVE(IgnoreEnvironment, "Py_IgnoreEnvironmentFlag");
     RESOLVE(UTF8Mode, "Py_UTF8Mode");
+    RESOLVE(GILEnsure, "PyGILState_Ensure");
+    RESOLVE(GILRelease, "PyGILState_Release");
+    RESOLVE(DictItem, "PyDict_GetItemString");
+    RESOLVE(Attribute, "PyObject_GetAttrString");
+    RESOLVE(CallObject, "PyObject_CallObject");
+    RESOLVE(Call2, "PyObject_CallFunctionObjArgs");
+    RESOLVE(AsBytes, "PyBytes_AsStringAndSize");
+    RESOLVE(TupleItem, "PyTuple_GetItem");
+    RESOLVE(ListSize, "PyList_Size");
+    RESOLVE(ListItem, "PyList_GetItem");
+    RESOLVE(AsLong, "PyLong_AsLong");
+    RESOLVE(Float, "PyFloat_FromDouble");
+    RESOLVE(IsTrue, "PyObject_IsTrue");
+    RESOLVE(IncRef, "Py_IncRef");
+    RESOLVE(Clear, "PyErr_Clear");
+    RESOLVE(None, "_Py_NoneStruct");
 #undef RESOLVE
     return 1;
 }
@@ -473,58 +520,82 @@ static void release_python_state(void)
  * 5. variables without Python
  */
 
-static void memory_drop(Front* front)
+/* Python's C API in this process, for a Python that runs (the host's, or the one
+ * python_bootstrap() started); NULL when it does not. Called under load_lock. */
+static const PythonAPI* running_python(void)
+{
+    static PythonAPI api;
+    static int resolved = 0; /* 1 resolved, -1 not all of it found */
+    if (resolved == 0) resolved = python_api(RTLD_DEFAULT, &api) ? 1 : -1;
+    return resolved == 1 && api.IsInitialized() ? &api : NULL;
+}
+
+/* Forget the slave's table and step (py: the running Python, with the GIL held; NULL when the
+ * front holds no step). */
+static void native_drop(Front* front, const PythonAPI* py)
 {
     free(front->memory);
     front->memory = NULL;
     front->memory_count = 0;
+    if (front->step != NULL) py->DecRef(front->step);
+    front->step = NULL;
+    front->stepped = fmi2False;
+    front->terminated = fmi2False;
 }
 
-/* The memory table of the slave last constructed on this thread, taken from the slave module
- * (pan_fmu.fmi.slave.claim_memory_table) if that module is imported, never importing it; any
- * failure leaves every call to Python. Called right before PythonFMU's fmi2Instantiate or
- * fmi2Reset (to take, and drop, what an earlier slave left) and right after it (the table of
- * the slave it constructed). */
-static void memory_bind(Front* front)
+/* Bind (keep) or throw away the memory table and the step of the slave last constructed on
+ * this thread, taken from the slave module (pan_fmu.fmi.slave.claim_native) if that module is
+ * imported, never importing it; any failure leaves every call to PythonFMU. Called right
+ * before PythonFMU's fmi2Instantiate or fmi2Reset, to throw away what an earlier slave left,
+ * and right after it, to keep what the slave it constructed offers. Called under load_lock. */
+static void native_bind(Front* front, int keep)
 {
-    memory_drop(front);
-    int (*ensure)(void) = (int (*)(void))dlsym(RTLD_DEFAULT, "PyGILState_Ensure");
-    void (*release)(int) = (void (*)(int))dlsym(RTLD_DEFAULT, "PyGILState_Release");
-    void* (*sys_object)(const char*) = (void* (*)(const char*))dlsym(RTLD_DEFAULT,
-                                                                     "PySys_GetObject");
-    void* (*item)(void*, const char*) =
-        (void* (*)(void*, const char*))dlsym(RTLD_DEFAULT, "PyDict_GetItemString");
-    void* (*attribute)(void*, const char*) =
-        (void* (*)(void*, const char*))dlsym(RTLD_DEFAULT, "PyObject_GetAttrString");
-    void* (*call)(void*, void*) = (void* (*)(void*, void*))dlsym(RTLD_DEFAULT,
-                                                                 "PyObject_CallObject");
-    int (*as_bytes)(void*, char**, ssize_t*) =
-        (int (*)(void*, char**, ssize_t*))dlsym(RTLD_DEFAULT, "PyBytes_AsStringAndSize");
-    void (*decref)(void*) = (void (*)(void*))dlsym(RTLD_DEFAULT, "Py_DecRef");
-    void (*clear)(void) = (void (*)(void))dlsym(RTLD_DEFAULT, "PyErr_Clear");
-    int (*running)(void) = (int (*)(void))dlsym(RTLD_DEFAULT, "Py_IsInitialized");
-    if (!ensure || !release || !sys_object || !item || !attribute || !call || !as_bytes
-        || !decref || !clear || !running || !running())
+    const PythonAPI* py = running_python();
+    if (py == NULL) {
+        native_drop(front, NULL); /* without Python there never was a step */
         return;
-    int gil = ensure();
-    void* modules = sys_object("modules");                                   /* borrowed */
-    void* module = modules ? item(modules, "pan_fmu.fmi.slave") : NULL;      /* borrowed */
-    void* claim = module ? attribute(module, "claim_memory_table") : NULL;
-    void* table = claim ? call(claim, NULL) : NULL;
+    }
+    int gil = py->GILEnsure();
+    native_drop(front, py);
+    void* modules = py->SysGetObject("modules");                                /* borrowed */
+    void* module = modules ? py->DictItem(modules, "pan_fmu.fmi.slave") : NULL; /* borrowed */
+    void* claim = module ? py->Attribute(module, "claim_native") : NULL;
+    void* claimed = claim ? py->CallObject(claim, NULL) : NULL; /* (table, step) */
+    void* table = claimed ? py->TupleItem(claimed, 0) : NULL;   /* borrowed */
+    void* step = claimed ? py->TupleItem(claimed, 1) : NULL;    /* borrowed */
     char* data = NULL;
     ssize_t size = 0;
-    if (table != NULL && as_bytes(table, &data, &size) == 0 && size > 0
+    if (keep && table != NULL && step != NULL && step != py->None
+        && py->AsBytes(table, &data, &size) == 0 && size > 0
         && size % (ssize_t)sizeof(MemoryEntry) == 0) {
         front->memory = (MemoryEntry*)malloc((size_t)size);
         if (front->memory != NULL) {
             memcpy(front->memory, data, (size_t)size);
             front->memory_count = (size_t)size / sizeof(MemoryEntry);
+            py->IncRef(step);
+            front->step = step;
+            front->python = py;
         }
     }
-    if (table) decref(table);
-    if (claim) decref(claim);
-    clear();
-    release(gil);
+    py->DecRef(claimed); /* Py_DecRef takes NULL */
+    py->DecRef(claim);
+    py->Clear();
+    py->GILRelease(gil);
+}
+
+/* native_drop() for fmi2FreeInstance, which runs without the GIL. A Python that has stopped
+ * already (a host that frees at exit) keeps the step's reference. */
+static void native_free(Front* front)
+{
+    const PythonAPI* py = front->step != NULL ? front->python : NULL;
+    if (py == NULL || !py->IsInitialized()) {
+        front->step = NULL;
+        native_drop(front, NULL);
+        return;
+    }
+    int gil = py->GILEnsure();
+    native_drop(front, py);
+    py->GILRelease(gil);
 }
 
 /* Whether every one of vr has a table entry with all the flags of kind. */
@@ -584,15 +655,15 @@ static fmi2Status merged(Front* front, fmi2Status status)
 static fmi2Status refused(Front* front, const char* call)
 {
     if (front->host->logger != NULL) {
-        front->host->logger(front->host->componentEnvironment, "", fmi2Error, "logStatusError",
-                            "%s refused: the instance failed fatally before", call);
+        front->host->logger(front->host->componentEnvironment, front->name, fmi2Error,
+                            "logStatusError", "%s refused: the instance failed fatally before",
+                            call);
     }
     return fmi2Error;
 }
 
 /* Forward a call that returns fmi2Status, merging what the slave logged meanwhile. */
-#define FORWARD(name, params, args)                                                     \
-    fmi2Status name params                                                              \
+#define FORWARD_BODY(name, args)                                                        \
     {                                                                                   \
         Front* front = (Front*)c;                                                       \
         name##TYPE* inner = INNER(name);                                                \
@@ -601,6 +672,79 @@ static fmi2Status refused(Front* front, const char* call)
         front->worst = fmi2OK;                                                          \
         return merged(front, inner args);                                               \
     }
+#define FORWARD(name, params, args) fmi2Status name params FORWARD_BODY(name, args)
+
+/* A front (a component) that has not failed fatally */
+#define ALIVE(c) ((c) != NULL && !((Front*)(c))->fatal)
+
+/* ---------------------------------------------------------------------------------------------
+ * 6. steps without PythonFMU's call
+ */
+
+/* The text of a (borrowed) str, "" for anything else (the error is cleared by the caller). */
+static const char* text_of(const PythonAPI* py, void* object)
+{
+    const char* text = object != NULL ? py->AsUTF8(object) : NULL;
+    return text != NULL ? text : "";
+}
+
+/* What front_step returned when the step logged or asked to stop: (ok, [(status, category,
+ * text), ...]). Hands the messages to front_logger, as PythonFMU's fmi2DoStep hands its log
+ * queue to the logger, and returns fmi2Discard for a do_step that returned False, as PythonFMU
+ * does; fmi2Error for anything else. With the GIL held. */
+static fmi2Status step_report(Front* front, const PythonAPI* py, void* report)
+{
+    void* ok = py->TupleItem(report, 0);          /* borrowed */
+    void* messages = py->TupleItem(report, 1);    /* borrowed */
+    ssize_t count = messages != NULL ? py->ListSize(messages) : -1;
+    for (ssize_t i = 0; i < count; ++i) {
+        void* message = py->ListItem(messages, i);                     /* borrowed */
+        void* status = message != NULL ? py->TupleItem(message, 0) : NULL;
+        long level = status != NULL ? py->AsLong(status) : -1;
+        fmi2Status kind = level >= fmi2OK && level <= fmi2Pending ? (fmi2Status)level : fmi2Error;
+        front_logger(front, front->name, kind, text_of(py, py->TupleItem(message, 1)),
+                     text_of(py, py->TupleItem(message, 2)));
+    }
+    int truth = ok != NULL ? py->IsTrue(ok) : -1;
+    py->Clear();
+    if (count < 0 || truth < 0) {
+        front_logger(front, front->name, fmi2Error, "logStatusError",
+                     "fmi2DoStep: the slave's front_step returned no (ok, messages)");
+        return fmi2Error;
+    }
+    return truth ? fmi2OK : fmi2Discard;
+}
+
+/* fmi2DoStep by the slave's front_step(t, h): None when the step logged nothing and do_step
+ * returned True, else see step_report(). An exception is fatal, as in PythonFMU. */
+static fmi2Status native_step(Front* front, fmi2Real t, fmi2Real h)
+{
+    const PythonAPI* py = front->python;
+    int gil = py->GILEnsure();
+    void* start = py->Float(t);
+    void* length = py->Float(h);
+    void* report = start != NULL && length != NULL ? py->Call2(front->step, start, length, NULL)
+                                                   : NULL;
+    py->DecRef(start);
+    py->DecRef(length);
+    front->worst = fmi2OK;
+    fmi2Status status = fmi2OK;
+    if (report == NULL) {
+        char text[MESSAGE_SIZE], message[MESSAGE_SIZE + 64];
+        exception_text(py, text, sizeof(text));
+        snprintf(message, sizeof(message), "fmi2DoStep: the slave raised: %s", text);
+        front_logger(front, front->name, fmi2Fatal, "logStatusFatal", message);
+        status = fmi2Fatal;
+    } else if (report != py->None) {
+        status = step_report(front, py, report);
+    }
+    py->DecRef(report);
+    py->GILRelease(gil);
+    front->stepped = fmi2True;
+    front->terminated = status == fmi2Discard;
+    front->last_time = status == fmi2Discard ? t : t + h;
+    return merged(front, status);
+}
 
 const char* fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 
@@ -629,6 +773,13 @@ static void remove_alias(Front* front)
     front->alias[0] = '\0';
 }
 
+static void front_free(Front* front)
+{
+    remove_alias(front);
+    free(front->name);
+    free(front);
+}
+
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                               fmi2String fmuResourceLocation,
                               const fmi2CallbackFunctions* functions, fmi2Boolean visible,
@@ -653,7 +804,10 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;
     }
     Front* front = (Front*)calloc(1, sizeof(Front));
-    if (front == NULL) return NULL;
+    if (front == NULL || (front->name = strdup(instanceName)) == NULL) {
+        free(front);
+        return NULL;
+    }
     front->host = functions;
     front->callbacks = *functions;
     front->callbacks.logger = front_logger;
@@ -670,28 +824,25 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         if (mkdtemp(front->alias) == NULL) {
             host_log(functions, instanceName, "cannot make a folder in %s for %s", front->alias,
                      resources);
-            free(front);
+            front_free(front);
             return NULL;
         }
         snprintf(location, sizeof(location), "file://%s/resources", front->alias);
         if (symlink(resources, location + 7) != 0) {
             host_log(functions, instanceName, "cannot link %s to %s", location + 7, resources);
-            remove_alias(front);
-            free(front);
+            front_free(front);
             return NULL;
         }
     }
     pthread_mutex_lock(&load_lock);
-    memory_bind(front); /* takes what an earlier slave of this thread left, */
-    memory_drop(front); /* so that the table bound below is the new slave's */
+    native_bind(front, 0); /* what an earlier slave of this thread left is not the new one's */
     front->inner = inner(instanceName, fmuType, fmuGUID, location, &front->callbacks, visible,
                          fmi2True);
     release_python_state();
-    if (front->inner != NULL) memory_bind(front);
+    if (front->inner != NULL) native_bind(front, 1);
     pthread_mutex_unlock(&load_lock);
     if (front->inner == NULL) {
-        remove_alias(front);
-        free(front);
+        front_free(front);
         return NULL;
     }
     return front;
@@ -703,9 +854,8 @@ void fmi2FreeInstance(fmi2Component c)
     fmi2FreeInstanceTYPE* inner = INNER(fmi2FreeInstance);
     if (front == NULL) return;
     if (inner != NULL) inner(front->inner);
-    remove_alias(front);
-    memory_drop(front);
-    free(front);
+    native_free(front);
+    front_free(front);
 }
 
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
@@ -724,13 +874,8 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
 #define FORWARD_UNLESS(memory, name, params, args)                                      \
     fmi2Status name params                                                              \
     {                                                                                   \
-        Front* front = (Front*)c;                                                       \
-        if (front != NULL && !front->fatal && memory(front, vr, nvr, v)) return fmi2OK; \
-        name##TYPE* inner = INNER(name);                                                \
-        if (front == NULL || inner == NULL) return fmi2Error;                           \
-        if (front->fatal) return refused(front, #name);                                 \
-        front->worst = fmi2OK;                                                          \
-        return merged(front, inner args);                                               \
+        if (ALIVE(c) && memory((Front*)c, vr, nvr, v)) return fmi2OK;                   \
+        FORWARD_BODY(name, args)                                                        \
     }
 
 /* PythonFMU's reset constructs a new Python slave: the old table goes, the new one is read. */
@@ -740,11 +885,12 @@ fmi2Status fmi2Reset(fmi2Component c)
     fmi2ResetTYPE* inner = INNER(fmi2Reset);
     if (front == NULL || inner == NULL) return fmi2Error;
     if (front->fatal) return refused(front, "fmi2Reset");
-    memory_bind(front); /* as in fmi2Instantiate: drop what an earlier slave left */
-    memory_drop(front);
+    pthread_mutex_lock(&load_lock);
+    native_bind(front, 0); /* as in fmi2Instantiate: what an earlier slave left goes */
     front->worst = fmi2OK;
     fmi2Status status = merged(front, inner(C));
-    if (status <= fmi2Warning) memory_bind(front);
+    if (status <= fmi2Warning) native_bind(front, 1);
+    pthread_mutex_unlock(&load_lock);
     return status;
 }
 
@@ -801,14 +947,38 @@ FORWARD(fmi2GetRealOutputDerivatives,
         (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer order[],
          fmi2Real v[]),
         (C, vr, nvr, order, v))
-FORWARD(fmi2DoStep, (fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior),
-        (C, t, h, noSetPrior))
+/* A step of a slave that offered its step is made by the front (section 6). */
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior)
+{
+    if (ALIVE(c) && ((Front*)c)->step != NULL) return native_step((Front*)c, t, h);
+    FORWARD_BODY(fmi2DoStep, (C, t, h, noSetPrior))
+}
+
 FORWARD(fmi2CancelStep, (fmi2Component c), (C))
 FORWARD(fmi2GetStatus, (fmi2Component c, const fmi2StatusKind s, fmi2Status* v), (C, s, v))
-FORWARD(fmi2GetRealStatus, (fmi2Component c, const fmi2StatusKind s, fmi2Real* v), (C, s, v))
+
+/* After a native step the front knows the last successful time, PythonFMU does not. */
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real* v)
+{
+    if (ALIVE(c) && ((Front*)c)->stepped && s == fmi2LastSuccessfulTime && v != NULL) {
+        *v = ((Front*)c)->last_time;
+        return fmi2OK;
+    }
+    FORWARD_BODY(fmi2GetRealStatus, (C, s, v))
+}
+
 FORWARD(fmi2GetIntegerStatus, (fmi2Component c, const fmi2StatusKind s, fmi2Integer* v),
         (C, s, v))
-FORWARD(fmi2GetBooleanStatus, (fmi2Component c, const fmi2StatusKind s, fmi2Boolean* v),
-        (C, s, v))
+
+/* After a native step the front knows whether the slave asked to stop, PythonFMU does not. */
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean* v)
+{
+    if (ALIVE(c) && ((Front*)c)->stepped && s == fmi2Terminated && v != NULL) {
+        *v = ((Front*)c)->terminated;
+        return fmi2OK;
+    }
+    FORWARD_BODY(fmi2GetBooleanStatus, (C, s, v))
+}
+
 FORWARD(fmi2GetStringStatus, (fmi2Component c, const fmi2StatusKind s, fmi2String* v),
         (C, s, v))

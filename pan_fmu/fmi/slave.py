@@ -47,6 +47,7 @@ import json
 import threading
 import warnings
 import weakref
+from collections.abc import Callable
 from functools import partial
 from math import isfinite
 from typing import Any, ClassVar
@@ -82,7 +83,7 @@ MEMORY_REAL, MEMORY_INTEGER, MEMORY_SETTABLE = 1, 2, 4
 #: the kind of the elements of an array of each dtype the table serves
 _MEMORY_KINDS = {np.dtype(np.float64): MEMORY_REAL, np.dtype(np.int64): MEMORY_INTEGER}
 
-#: thread id -> the slave last constructed on that thread (see :func:`claim_memory_table`)
+#: thread id -> the slave last constructed on that thread (see :func:`claim_native`)
 _CONSTRUCTED: dict[int, weakref.ref] = {}
 
 #: a unit name, None for a variable without a unit, one name per column (last index), or an
@@ -439,6 +440,26 @@ class BlockSlave(Fmi2Slave):
                      "finite values", Fmi2Status.error)
         return True
 
+    def front_step(self, current_time: float, step_size: float
+                   ) -> tuple[bool, list[tuple[int, str, str]]] | None:
+        """:meth:`do_step` as the FMU's native front calls it, in place of PythonFMU's
+        ``fmi2DoStep``.
+
+        Returns
+        -------
+        None or (bool, list of (int, str, str))
+            None when :meth:`do_step` returned True and logged nothing (nearly every step);
+            else what it returned and the messages it logged, as (status, category, text),
+            taken out of the log queue that PythonFMU's call would have handed to the host.
+        """
+        ok = self.do_step(current_time, step_size)
+        queue = self.log_queue
+        if ok and not queue:
+            return None
+        messages = [(int(m.status), m.category or "", str(m.msg)) for m in queue]
+        queue.clear()
+        return bool(ok), messages
+
     def _block_inputs(self, t: float) -> dict[str, Any]:
         """The block's inputs: a float for a scalar, a copy of an array; an input with a NaN
         or Inf element as :meth:`_non_finite_input` hands it over."""
@@ -681,16 +702,17 @@ class BlockSlave(Fmi2Slave):
         return structure
 
 
-def claim_memory_table() -> bytes:
-    """The :meth:`BlockSlave.memory_table` of the slave last constructed on this thread.
+def claim_native() -> tuple[bytes, Callable[[float, float], Any] | None]:
+    """What the slave last constructed on this thread offers the FMU's native front: its
+    :meth:`BlockSlave.memory_table` and its :meth:`BlockSlave.front_step`.
 
-    The FMU's native front calls it right after PythonFMU's ``fmi2Instantiate`` (or
-    ``fmi2Reset``) returned, on the same thread, to learn where the new instance keeps its
-    variables, and once right before, to take away what an earlier slave of the thread left;
-    empty bytes (every call then goes through Python) if there is none.
+    The front calls it right after PythonFMU's ``fmi2Instantiate`` (or ``fmi2Reset``) returned,
+    on the same thread, to learn where the new instance keeps its variables and how to step
+    it, and once right before, to take away what an earlier slave of the thread left;
+    ``(b"", None)`` (every call then goes through PythonFMU) if there is none.
     """
     slave = _CONSTRUCTED.pop(threading.get_ident(), lambda: None)()
-    return b"" if slave is None else slave.memory_table()
+    return (b"", None) if slave is None else (slave.memory_table(), slave.front_step)
 
 
 def scenario_experiment(scenario: Any) -> DefaultExperiment:
