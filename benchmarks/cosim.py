@@ -53,8 +53,8 @@ def _warm() -> None:
 
     for scenario in ("scalar", "vessel"):  # numba loads the compiled kernels on their first call
         simulate_loop(scenario, "pan", stop_time=1.0)
-    # the scalar plant's first discretisation (scipy's expm) wakes OpenBLAS's worker thread,
-    # which then spins for about 0.1 s of CPU before it sleeps: not in the timed run
+    # the first LAPACK calls wake OpenBLAS's worker threads, which then spin for about 0.1 s
+    # of CPU before they sleep: not in the timed run
     time.sleep(0.5)
 
 

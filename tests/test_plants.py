@@ -72,11 +72,14 @@ def test_scalar_plant_is_the_exact_zoh_of_the_state_space():
     assert x == pytest.approx(exact, rel=1e-13)
 
 
-@pytest.mark.parametrize("h", [0.1, 0.05, 1.0, 0.2785])
-def test_zoh_is_python_controls_c2d(h):
-    plant = ScalarPlant()
-    discrete = control.c2d(plant.system, h, method="zoh")
-    Ad, Bd = zoh(1.2, np.ones(3), h)
+@pytest.mark.parametrize("h", [0.1, 0.05, 1.0, 0.2785, 0.1 + 3e-17, 1e-9, 1e-14])
+@pytest.mark.parametrize("A", [1.2, -0.7, 0.0])
+def test_zoh_is_python_controls_c2d(A, h):
+    """The closed form against the matrix exponential python-control's c2d takes (SciPy's
+    expm), on the scenario's steps and on the short pieces a fault instant cuts off."""
+    system = control.ss(A, np.ones((1, 3)), 1.0, 0.0)
+    discrete = control.c2d(system, h, method="zoh")
+    Ad, Bd = zoh(A, np.ones(3), h)
     assert Ad == pytest.approx(discrete.A[0, 0], rel=1e-14)
     assert Bd == pytest.approx(discrete.B.ravel(), rel=1e-14)
 

@@ -2,10 +2,10 @@
 
 The plant is dx/dt = A x + B W(t) u with A = 1.2, B = [1 1 1] (the paper's example after
 Casavola & Garone), faults (45). *Assumption* (ours): the plant is continuous-time and
-integrated exactly under a zero-order hold of u over each communication step (the matrix
-exponential of the augmented system, what python-control's ``c2d(..., "zoh")`` computes; a test
-checks they agree, and ``ScalarPlant.system`` gives the python-control StateSpace; python-control
-itself is imported only there, so the FMUs need just NumPy and SciPy). The paper's discrete
+integrated exactly under a zero-order hold of u over each communication step (the closed form
+of the matrix exponential of the augmented system, what python-control's ``c2d(..., "zoh")``
+computes; a test checks they agree, and ``ScalarPlant.system`` gives the python-control
+StateSpace; python-control itself is imported only there, so the FMUs need just NumPy). The paper's discrete
 reading x(t+1) = 1.2 x + B W u with gain -2.2 would make the closed loop x(t+1) = -x(t) only
 marginally stable.
 
@@ -20,10 +20,10 @@ The blocks share the contract of docs/closed-loop.md "Timing convention" (see
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
-from scipy.linalg import expm
 
 from pan_fmu.blocks import as_scalar, as_step, as_vector
 from pan_fmu.plants.faults import FaultSchedule, scalar_faults
@@ -53,8 +53,11 @@ class ObserverOutputs(NamedTuple):
 def zoh(A: float, B: np.ndarray, h: float) -> tuple[float, np.ndarray]:
     """Exact zero-order-hold discretisation of dx/dt = A x + B u over a step h.
 
-    The exponential of the augmented matrix [[A, B], [0, 0]] h, as ``control.c2d(sys, h, "zoh")``
-    (through SciPy's ``cont2discrete``) computes it.
+    For a scalar A the exponential of the augmented matrix [[A, B], [0, 0]] h, which
+    ``control.c2d(sys, h, "zoh")`` computes by SciPy's ``expm``, has the closed form
+    ``Ad = exp(A h)``, ``Bd = (exp(A h) - 1) / A * B`` (``h B`` for A = 0), evaluated here with
+    ``exp`` and ``expm1``: the same numbers to the last bit or two, without a LAPACK call
+    (which in OpenBLAS wakes a worker thread that then spins on a second core).
 
     Returns
     -------
@@ -70,10 +73,8 @@ def zoh(A: float, B: np.ndarray, h: float) -> tuple[float, np.ndarray]:
     (1.127497, array([0.106247, 0.106247, 0.106247]))
     """
     B = np.reshape(np.asarray(B, dtype=float), -1)
-    augmented = np.zeros((B.size + 1, B.size + 1))
-    augmented[0, 0], augmented[0, 1:] = A, B
-    exponential = expm(augmented * h)
-    return float(exponential[0, 0]), exponential[0, 1:].copy()
+    gain = math.expm1(A * h) / A if A != 0.0 else h
+    return math.exp(A * h), gain * B
 
 
 class _ZohCache:
