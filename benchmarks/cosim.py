@@ -14,8 +14,10 @@ the in-process loop's):
 
 Every run is timed end to end (archive to result, FMU unpacking and loading included) in a
 fresh process whose Python modules are imported, and whose compiled kernels are loaded, before
-the clock starts, so no engine inherits another's caches or pays for imports; the table gives
-the medians of ``--repeats`` runs of the wall time, the real-time factor (simulated time / wall
+the clock starts, so no engine inherits another's caches or pays for imports. The engines take
+turns (each repeat runs every engine once), so that a slow spell of a shared machine falls on
+all of them alike rather than on one engine's runs; the table gives the medians of
+``--repeats`` runs of the wall time, the real-time factor (simulated time / wall
 time), the CPU time of the process (all threads; on a shared machine a fairer comparison than
 wall time) and its ratios to libcosim and
 to the in-process loop. The set-up (unpacking, loading, initialising: a run of one
@@ -150,26 +152,35 @@ def main(argv: list[str] | None = None) -> int:
     for scenario in args.scenarios:
         model = SCENARIOS[scenario]()
         stop = model.step * round((args.stop_time or model.stop_time) / model.step)
-        times = {}
-        for engine, algorithm in ENGINES:
-            runs, setups = [], []
-            for _ in range(args.repeats):
+        runs = {key: [] for key in ENGINES}
+        setups = {key: [] for key in ENGINES}
+        failed = set()
+        for _ in range(args.repeats):  # round robin: a slow spell of the machine hits all alike
+            for engine, algorithm in ENGINES:
+                if (engine, algorithm) in failed:
+                    continue
+                archive = str(archives[scenario, algorithm])
                 try:
-                    archive = str(archives[scenario, algorithm])
-                    runs.append(_isolated(_timed, engine, archive, scenario, stop, algorithm))
-                    setups.append(_isolated(_timed, engine, archive, scenario, model.step,
-                                            algorithm))
+                    runs[engine, algorithm].append(
+                        _isolated(_timed, engine, archive, scenario, stop, algorithm))
+                    setups[engine, algorithm].append(
+                        _isolated(_timed, engine, archive, scenario, model.step, algorithm))
                 except Exception as error:  # an engine that cannot run this archive
                     print(f"{scenario} {engine}: cannot run ({error})", file=sys.stderr)
-                    break
-            times[engine, algorithm] = (
-                (statistics.median(w for w, _ in runs), statistics.median(c for _, c in runs),
-                 statistics.median(w for w, _ in setups), statistics.median(c for _, c in setups))
-                if runs else None)
+                    failed.add((engine, algorithm))
+        times = {key: _medians(runs[key], setups[key]) if key not in failed else None
+                 for key in ENGINES}
         rows += [(scenario, stop, engine, algorithm, t, times)
                  for (engine, algorithm), t in times.items()]
     _print(rows)
     return 0
+
+
+def _medians(runs: list[tuple[float, float]], setups: list[tuple[float, float]]
+             ) -> tuple[float, float, float, float]:
+    """Medians of the runs' wall and CPU times and of the set-ups' wall and CPU times."""
+    return (statistics.median(w for w, _ in runs), statistics.median(c for _, c in runs),
+            statistics.median(w for w, _ in setups), statistics.median(c for _, c in setups))
 
 
 def _print(rows) -> None:

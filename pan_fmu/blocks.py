@@ -21,15 +21,18 @@ __all__ = ["all_finite", "as_vector", "as_scalar", "as_positive", "as_step", "va
 def all_finite(arr: np.ndarray) -> bool:
     """Whether every element of a 1-D float array is finite (no NaN, no +-Inf).
 
-    The same answer as ``np.isfinite(arr).all()``, at a third of its cost on the closed loop's
-    short vectors.
+    The same answer as ``np.isfinite(arr).all()``, at a tenth of its cost on the closed loop's
+    short vectors: a sum with a NaN or an Inf among its terms is not finite, so a finite sum
+    answers at once; only a sum that is not (a non-finite element, or finite elements whose
+    sum overflows) is answered element by element.
 
     Examples
     --------
-    >>> all_finite(np.array([1e308, -1e308])), all_finite(np.array([1.0, np.inf]))
+    >>> all_finite(np.array([1e308, 1e308])), all_finite(np.array([1.0, np.inf]))
     (True, False)
     """
-    return all(map(math.isfinite, arr.tolist()))
+    values = arr.tolist()
+    return math.isfinite(sum(values)) or all(map(math.isfinite, values))
 
 
 def as_vector(name: str, value: Any, size: int | None = None) -> np.ndarray:

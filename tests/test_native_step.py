@@ -1,11 +1,16 @@
-"""The native front makes fmi2DoStep itself, by the slave's ``front_step``.
+"""The native front makes fmi2DoStep itself, by the slave's step plan.
 
 The same FMU with PythonFMU's binary alone (whose fmi2DoStep calls the slave's ``do_step`` by
-name) must give the same values, the same messages with the same statuses, the same answer to a
-slave that raises or asks to stop, and the same fmi2LastSuccessfulTime and fmi2Terminated.
+name, every check in Python) must give the same values bit for bit and the same messages, on
+the grid and off it, with NaN inputs, with outputs that stop being finite and when the slave
+raises; and the same fmi2LastSuccessfulTime. A slave without a plan is stepped by PythonFMU.
 """
 
 from __future__ import annotations
+
+import contextlib
+import importlib.util
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,14 +27,22 @@ STATUS_NAMES = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL"]
 H = 0.1
 
 
+@contextlib.contextmanager
+def _made(fmus, tmp_path, name: str = "Allocator_n1m3"):
+    """An FMU with the front and the same FMU with PythonFMU's binary alone, initialised."""
+    made = [_Driven(fmus[name], "fronted"),
+            _Driven(_without_front(fmus[name], tmp_path), "alone")]
+    try:
+        yield made
+    finally:
+        for driven in made:
+            driven.close()
+
+
 @pytest.fixture
 def pair(fmus, tmp_path):
-    """The Allocator FMU with the front, and with PythonFMU's binary alone (both initialised)."""
-    fmu = fmus["Allocator_n1m3"]
-    made = [_Driven(fmu, "fronted"), _Driven(_without_front(fmu, tmp_path), "alone")]
-    yield made
-    for driven in made:
-        driven.close()
+    with _made(fmus, tmp_path) as made:
+        yield made
 
 
 def _step(driven: _Driven, k: int, row: np.ndarray) -> str:
@@ -43,19 +56,31 @@ def _step(driven: _Driven, k: int, row: np.ndarray) -> str:
     return last_status(driven, "fmi2DoStep")
 
 
-def test_the_front_calls_front_step_and_pythonfmu_alone_do_step(fmus, tmp_path, monkeypatch):
-    calls = {"front_step": 0, "do_step": 0}
-    for name in calls:
+def _counting(monkeypatch, names: tuple[str, ...]) -> dict[str, int]:
+    """Count the calls of these methods of every slave."""
+    calls = dict.fromkeys(names, 0)
+    for name in names:
         method = getattr(BlockSlave, name)
-        monkeypatch.setattr(BlockSlave, name, lambda self, t, h, m=method, n=name: (
-            calls.__setitem__(n, calls[n] + 1), m(self, t, h))[1])
-    for fmu, expected in ((fmus["ScalarController"], 5), (
-            _without_front(fmus["ScalarController"], tmp_path), 0)):
+
+        def counted(self, *args, method=method, name=name):
+            calls[name] += 1
+            return method(self, *args)
+
+        monkeypatch.setattr(BlockSlave, name, counted)
+    return calls
+
+
+def test_the_front_steps_by_the_plan_and_pythonfmu_alone_by_do_step(fmus, tmp_path,
+                                                                    monkeypatch):
+    calls = _counting(monkeypatch, ("front_step", "do_step", "checked_step"))
+    plain = _without_front(fmus["ScalarController"], tmp_path)
+    for fmu, expected in ((fmus["ScalarController"], {"front_step": 5, "do_step": 0}),
+                          (plain, {"front_step": 0, "do_step": 5})):
         driven = _Driven(fmu, "counted")
         try:
-            calls.update(front_step=0, do_step=0)
+            calls.update(dict.fromkeys(calls, 0))
             driven.run(np.zeros((5, len(driven.inputs))), H)
-            assert calls == {"front_step": expected, "do_step": 5}
+            assert calls == expected | {"checked_step": expected["do_step"]}
         finally:
             driven.close()
 
@@ -90,20 +115,77 @@ def test_last_successful_time_is_the_end_of_the_last_step(pair):
     assert [d.fmu.getBooleanStatus(TERMINATED) for d in pair] == [False, False]
 
 
-def test_a_step_that_asks_to_stop_is_discarded(pair, monkeypatch):
+def test_off_the_grid_and_at_a_time_that_is_not_finite_as_pythonfmu_alone(pair):
+    """Times as libcosim counts them (h varying in its last bits), a host's own drift, a jump
+    off the grid; then a NaN time: an error of that step (the block refuses it), and the
+    instance goes on."""
+    rows = np.tile([0.5, 0.2, 0.0], (8, 1))
+    times = [k * H + d for k, d in enumerate([0, 3e-17, -1e-12, 2e-9, 0.003, 0, 1e-10, 0])]
+    for driven in pair:
+        driven.fmu.setDebugLogging(True, [])
+        for t, row in zip(times, rows, strict=True):
+            driven.fmu.setReal(driven.inputs, row.tolist())
+            driven.fmu.doStep(t, H * (1 + 1e-15))
+    fronted, alone = pair
+    assert fronted.fmu.getReal(fronted.reals) == alone.fmu.getReal(alone.reals)
+    for driven in pair:
+        with pytest.raises(FMICallException) if driven is fronted else contextlib.nullcontext():
+            driven.fmu.doStep(float("nan"), H)  # the front: fmi2Error; PythonFMU alone: fmi2OK
+        assert "t must be finite" in driven.log[-1][1]
+        driven.fmu.doStep(8 * H, H)
+    assert last_status(fronted, "fmi2DoStep") == "OK"
+    assert fronted.log == alone.log
+    assert fronted.fmu.getReal(fronted.reals) == alone.fmu.getReal(alone.reals)
+
+
+def test_outputs_that_stop_being_finite_are_written_by_python_as_pythonfmu_alone(fmus, tmp_path):
+    """The plant driven with u = 1e308 overflows; the front leaves that step to the slave's
+    Python, which holds the outputs at their last finite values and stops the block."""
+    with _made(fmus, tmp_path, "ScalarPlant") as (fronted, alone):
+        for driven in (fronted, alone):
+            driven.fmu.setDebugLogging(True, [])
+            for k in range(6):
+                _step(driven, k, np.full(len(driven.inputs), 1e308))
+        assert fronted.fmu.getReal(fronted.reals) == alone.fmu.getReal(alone.reals)
+        assert np.isfinite(fronted.fmu.getReal(fronted.reals)).all()
+        assert fronted.log == alone.log
+        assert any("no longer finite" in message for _, message in fronted.log)
+
+
+def test_a_slave_without_a_plan_is_stepped_by_pythonfmu(fmus, tmp_path, monkeypatch):
+    """No plan (here front_plan says None, as for a slave with a do_step of its own):
+    fmi2DoStep goes through PythonFMU, whose answer to a do_step that returns False is
+    fmi2Discard, for both."""
+    monkeypatch.setattr(BlockSlave, "front_plan", lambda self: None)
     monkeypatch.setattr(BlockSlave, "do_step", lambda self, t, h: t < 2 * H - 1e-9)
-    row = np.full(len(pair[0].inputs), 0.1)
-    seen = [[_step(driven, k, row) for k in range(3)] for driven in pair]
-    assert seen == [["OK", "OK", "DISCARD"]] * 2
-    assert [d.fmu.getRealStatus(LAST_SUCCESSFUL_TIME) for d in pair] == [2 * H] * 2
-    assert [d.fmu.getBooleanStatus(TERMINATED) for d in pair] == [True, True]
+    with _made(fmus, tmp_path) as made:
+        row = np.full(len(made[0].inputs), 0.1)
+        seen = [[_step(driven, k, row) for k in range(3)] for driven in made]
+        assert seen == [["OK", "OK", "DISCARD"]] * 2
+        assert [d.fmu.getRealStatus(LAST_SUCCESSFUL_TIME) for d in made] == [2 * H] * 2
+        assert [d.fmu.getBooleanStatus(TERMINATED) for d in made] == [True, True]
+
+
+def test_a_slave_with_a_step_of_its_own_has_no_plan():
+    script = Path(__file__).resolve().parents[1] / "models" / "panfmu_scalar_controller.py"
+    spec = importlib.util.spec_from_file_location("native_step_controller", script)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    ScalarControllerSlave = module.ScalarController
+
+    class Own(ScalarControllerSlave):
+        def do_step(self, current_time, step_size):
+            return super().do_step(current_time, step_size)
+
+    assert ScalarControllerSlave(instance_name="a", resources=".").front_plan() is not None
+    assert Own(instance_name="b", resources=".").front_plan() is None
 
 
 def test_a_slave_that_raises_is_fatal_and_the_instance_refuses_calls_after(pair, monkeypatch):
-    def broken(self, t, h):
+    def broken(self, t, h, inputs):
         raise RuntimeError("a bug in the slave")
 
-    monkeypatch.setattr(BlockSlave, "do_step", broken)
+    monkeypatch.setattr(BlockSlave, "_step_block", broken)
     fronted, alone = pair
     alone.fmu.setDebugLogging(True, [])  # PythonFMU alone passes no message on with logging off
     row = np.zeros(len(fronted.inputs))

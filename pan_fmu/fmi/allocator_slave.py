@@ -161,14 +161,11 @@ class AllocatorSlave(BlockSlave):
             measurement_delay=p["measurement_delay"], w0=p["w0"], **rates,
         )
 
-    def do_step(self, current_time: float, step_size: float) -> bool:
-        done = super().do_step(current_time, step_size)
+    def _stepped(self) -> None:
+        """Log what the block noted about y during its step (see GuardedAllocator)."""
         notices: list[tuple[float, str]] = getattr(self.block, "notices", ())
-        if not notices:
-            return done
         for t, message in notices:
             status = Fmi2Status.ok if message.startswith("y carries") else Fmi2Status.warning
             self.log(f"t = {t:g} s: {message}", status)
-        notices.clear()
-        return done
-
+        if notices:
+            notices.clear()

@@ -122,7 +122,7 @@ def compile_front(dest: Path) -> Path | None:
     headers = Path(fmpy.__file__).parent / "c-code"
     names = [f'-DINNER_NAME="{INNER_BINARY}"', f'-DPYTHON_RECORD="{PYTHON_RECORD}"']
     command = ["cc", "-shared", "-fPIC", "-O2", "-Wall", "-Wno-format-truncation", f"-I{headers}",
-               *names, str(FRONT_SOURCE), "-o", str(output), "-ldl", "-lpthread"]
+               *names, str(FRONT_SOURCE), "-o", str(output), "-ldl", "-lpthread", "-lm"]
     try:
         subprocess.run(command, check=True, capture_output=True, text=True)
     except (OSError, subprocess.CalledProcessError) as exc:

@@ -33,18 +33,24 @@
  *    the front asks the slave where its variables live (pan_fmu.fmi.slave.claim_native)
  *    and answers those calls from that table, in place, when every value reference of the call
  *    has an entry; any other call goes to PythonFMU as before (see MEMORY_ACCESS).
- * 6. Steps without PythonFMU's call. PythonFMU's fmi2DoStep calls the slave's do_step by name
- *    and then walks its log queue, through about 1 us of argument building and lookups per
- *    call. Together with the memory table the front takes the slave's front_step, a bound
- *    method, and answers fmi2DoStep by calling it with two floats; it hands the messages the
- *    step logged to the host as PythonFMU would, returns fmi2Discard when do_step returned
- *    False, and answers fmi2LastSuccessfulTime and fmi2Terminated for the steps it made (see
- *    native_step()).
+ * 6. Steps without PythonFMU's call. PythonFMU's fmi2DoStep calls the slave's do_step by name,
+ *    which puts the time on the grid, checks and copies every input, steps the block, checks
+ *    every output and writes it: Python that cost as much as the cheaper blocks' own step.
+ *    With the memory table the front takes the slave's step plan (BlockSlave.front_plan:
+ *    where each input and output lives) and answers fmi2DoStep itself: it puts (t, h) on the
+ *    grid as the slave would, checks in C that every input element is finite, calls the
+ *    slave's front_step, which steps the block on copies of the inputs and returns its
+ *    outputs, checks in C that every output element is finite and writes them in place. What
+ *    is not the common case goes to the slave's Python: an input with a NaN or Inf (the
+ *    slave's checked step), an output that is not finite or not a float, an int or a float64
+ *    / int64 array of the variable's size (front_write). The messages the step logged reach
+ *    the host with their statuses, as through PythonFMU (see native_step()).
  */
 
 #define _GNU_SOURCE
 #include <dlfcn.h>
 #include <limits.h>
+#include <math.h>
 #include <pthread.h>
 #include <stdarg.h>
 #include <stdint.h>
@@ -72,16 +78,41 @@ typedef struct {
 
 enum { MEMORY_REAL = 1, MEMORY_INTEGER = 2, MEMORY_SETTABLE = 4 };
 
+/* One entry of the slave's step plan (pan_fmu.fmi.slave.STEP_ENTRY): inputs first, then the
+ * outputs in the order of the plan's names */
+typedef struct {
+    uint64_t address; /* of the first float64 (input, Real output) or int64 (Integer output) */
+    int64_t count;    /* elements */
+    int64_t kind;     /* STEP_* below */
+} StepEntry;
+
+enum { STEP_INPUT = 1, STEP_REAL = 2, STEP_INTEGER = 3 };
+
+/* What the front holds to make a slave's steps (section 6); the objects are new references */
+typedef struct NativeStep {
+    void* front_step;     /* slave.front_step(t, h) -> outputs or None */
+    void* checked_step;   /* slave.checked_step(t, h): the step with the checks in Python */
+    void* front_write;    /* slave.front_write(outputs, t, h) */
+    void* front_messages; /* slave.front_messages() -> [(status, category, text), ...] */
+    void* queue;          /* slave.log_queue, a list */
+    void* names;          /* the outputs' names, a tuple of str */
+    StepEntry* plan;
+    size_t count, inputs; /* entries, of which inputs */
+    uint64_t* stage;      /* one slot per output element: the values, until all are checked */
+} NativeStep;
+
 typedef struct {
     fmi2Component inner;
     char* name; /* the instance name, for the messages of native steps */
     MemoryEntry* memory; /* the slave's memory table, or NULL: every call goes through Python */
     size_t memory_count;
-    void* step; /* the slave's front_step (a new reference), or NULL: PythonFMU's fmi2DoStep */
-    const struct PythonAPI* python; /* the running Python that step belongs to */
-    fmi2Boolean stepped; /* a native step was made: the two below answer the status inquiries */
-    fmi2Real last_time; /* fmi2LastSuccessfulTime */
-    fmi2Boolean terminated; /* fmi2Terminated: the slave's do_step returned False */
+    struct NativeStep* native; /* the slave's step plan, or NULL: PythonFMU's fmi2DoStep */
+    const struct PythonAPI* python; /* the running Python the plan's objects belong to */
+    fmi2Real start_time; /* of fmi2SetupExperiment, for the grid */
+    fmi2Real grid_step; /* the first step size, once has_grid */
+    fmi2Boolean has_grid;
+    fmi2Boolean stepped; /* a native step was made: last_time answers fmi2LastSuccessfulTime */
+    fmi2Real last_time;
     const fmi2CallbackFunctions* host;
     fmi2CallbackFunctions callbacks; /* passed to the inner binary; outlives every call */
     fmi2Boolean loggingOn;
@@ -202,6 +233,29 @@ typedef struct {
     char libpython[PATH_MAX];   /* the library that was loaded */
 } PythonChoice;
 
+/* Python's Py_buffer (the buffer protocol, stable since Python 3.0) and the head of every
+ * object, as the front reads them without Python's headers */
+typedef struct PyBufferView {
+    void* buf;
+    void* obj;
+    ssize_t len;
+    ssize_t itemsize;
+    int readonly;
+    int ndim;
+    char* format;
+    ssize_t* shape;
+    ssize_t* strides;
+    ssize_t* suboffsets;
+    void* internal;
+} PyBufferView;
+
+typedef struct {
+    ssize_t refcnt;
+    void* type;
+} PyObjectHead;
+
+enum { BUFFER_C_CONTIGUOUS_FORMAT = 0x0038 | 0x0004 }; /* PyBUF_C_CONTIGUOUS | PyBUF_FORMAT */
+
 /* Python's C API, resolved in the loaded libpython by python_bootstrap(), or in the process
  * once Python runs by running_python() (legacy configuration API: every function is exported
  * by CPython 3.8-3.13, no Python headers needed to build the front) */
@@ -229,6 +283,7 @@ typedef struct PythonAPI {
     void* (*Call2)(void*, ...);
     int (*AsBytes)(void*, char**, ssize_t*);
     void* (*TupleItem)(void*, ssize_t);
+    ssize_t (*TupleSize)(void*);
     ssize_t (*ListSize)(void*);
     void* (*ListItem)(void*, ssize_t);
     long (*AsLong)(void*);
@@ -236,7 +291,15 @@ typedef struct PythonAPI {
     int (*IsTrue)(void*);
     void (*IncRef)(void*);
     void (*Clear)(void);
+    void* (*Occurred)(void);
+    void* (*GetAttr)(void*, void*);
+    long long (*AsLongLong)(void*);
+    double (*AsDouble)(void*);
+    int (*GetBuffer)(void*, struct PyBufferView*, int);
+    void (*ReleaseBuffer)(struct PyBufferView*);
     void* None;
+    void* FloatType;
+    void* LongType;
 } PythonAPI;
 
 static int python_api(void* library, PythonAPI* api)
@@ -265,6 +328,7 @@ static int python_api(void* library, PythonAPI* api)
     RESOLVE(Call2, "PyObject_CallFunctionObjArgs");
     RESOLVE(AsBytes, "PyBytes_AsStringAndSize");
     RESOLVE(TupleItem, "PyTuple_GetItem");
+    RESOLVE(TupleSize, "PyTuple_Size");
     RESOLVE(ListSize, "PyList_Size");
     RESOLVE(ListItem, "PyList_GetItem");
     RESOLVE(AsLong, "PyLong_AsLong");
@@ -272,7 +336,15 @@ static int python_api(void* library, PythonAPI* api)
     RESOLVE(IsTrue, "PyObject_IsTrue");
     RESOLVE(IncRef, "Py_IncRef");
     RESOLVE(Clear, "PyErr_Clear");
+    RESOLVE(Occurred, "PyErr_Occurred");
+    RESOLVE(GetAttr, "PyObject_GetAttr");
+    RESOLVE(AsLongLong, "PyLong_AsLongLong");
+    RESOLVE(AsDouble, "PyFloat_AsDouble");
+    RESOLVE(GetBuffer, "PyObject_GetBuffer");
+    RESOLVE(ReleaseBuffer, "PyBuffer_Release");
     RESOLVE(None, "_Py_NoneStruct");
+    RESOLVE(FloatType, "PyFloat_Type");
+    RESOLVE(LongType, "PyLong_Type");
 #undef RESOLVE
     return 1;
 }
@@ -530,29 +602,87 @@ static const PythonAPI* running_python(void)
     return resolved == 1 && api.IsInitialized() ? &api : NULL;
 }
 
-/* Forget the slave's table and step (py: the running Python, with the GIL held; NULL when the
- * front holds no step). */
+/* Release a step plan (with the GIL held). */
+static void native_release(NativeStep* native, const PythonAPI* py)
+{
+    void* objects[] = {native->front_step, native->checked_step, native->front_write,
+                       native->front_messages, native->queue, native->names};
+    for (size_t i = 0; i < sizeof(objects) / sizeof(objects[0]); ++i) py->DecRef(objects[i]);
+    free(native->plan);
+    free(native->stage);
+    free(native);
+}
+
+/* Forget the slave's table and step plan (py: the running Python, with the GIL held; NULL when
+ * the front holds no plan). */
 static void native_drop(Front* front, const PythonAPI* py)
 {
     free(front->memory);
     front->memory = NULL;
     front->memory_count = 0;
-    if (front->step != NULL) py->DecRef(front->step);
-    front->step = NULL;
+    if (front->native != NULL) native_release(front->native, py);
+    front->native = NULL;
     front->stepped = fmi2False;
-    front->terminated = fmi2False;
 }
 
-/* Bind (keep) or throw away the memory table and the step of the slave last constructed on
- * this thread, taken from the slave module (pan_fmu.fmi.slave.claim_native) if that module is
- * imported, never importing it; any failure leaves every call to PythonFMU. Called right
+/* The step plan of a slave (slave.front_plan() and its front_* methods), or NULL: the steps
+ * then go through PythonFMU. With the GIL held. */
+static NativeStep* native_plan(const PythonAPI* py, void* slave)
+{
+    NativeStep* native = (NativeStep*)calloc(1, sizeof(NativeStep));
+    void* method = py->Attribute(slave, "front_plan");
+    void* plan = method != NULL ? py->CallObject(method, NULL) : NULL;
+    py->DecRef(method);
+    void* bytes = plan != NULL && plan != py->None ? py->TupleItem(plan, 0) : NULL; /* borrowed */
+    void* names = bytes != NULL ? py->TupleItem(plan, 1) : NULL;                    /* borrowed */
+    char* data = NULL;
+    ssize_t size = 0;
+    int ok = native != NULL && names != NULL && py->AsBytes(bytes, &data, &size) == 0
+             && size % (ssize_t)sizeof(StepEntry) == 0;
+    if (ok) {
+        native->count = (size_t)size / sizeof(StepEntry);
+        native->plan = (StepEntry*)malloc((size_t)size + 1);
+        ok = native->plan != NULL;
+    }
+    size_t elements = 0;
+    for (size_t i = 0; ok && i < native->count; ++i) {
+        memcpy(&native->plan[i], data + i * sizeof(StepEntry), sizeof(StepEntry));
+        if (native->plan[i].kind == STEP_INPUT) native->inputs = i + 1;
+        else elements += (size_t)native->plan[i].count;
+    }
+    if (ok) {
+        native->stage = (uint64_t*)malloc((elements + 1) * sizeof(uint64_t));
+        py->IncRef(names);
+        native->names = names;
+        native->front_step = py->Attribute(slave, "front_step");
+        native->checked_step = py->Attribute(slave, "checked_step");
+        native->front_write = py->Attribute(slave, "front_write");
+        native->front_messages = py->Attribute(slave, "front_messages");
+        native->queue = py->Attribute(slave, "log_queue");
+        ok = native->stage != NULL && native->front_step && native->checked_step
+             && native->front_write && native->front_messages && native->queue
+             && py->ListSize(native->queue) >= 0
+             && py->TupleSize(names) == (ssize_t)(native->count - native->inputs);
+    }
+    py->DecRef(plan);
+    py->Clear();
+    if (!ok && native != NULL) {
+        native_release(native, py);
+        native = NULL;
+    }
+    return native;
+}
+
+/* Bind (keep) or throw away the memory table and the step plan of the slave last constructed
+ * on this thread, taken from the slave module (pan_fmu.fmi.slave.claim_native) if that module
+ * is imported, never importing it; any failure leaves the calls to PythonFMU. Called right
  * before PythonFMU's fmi2Instantiate or fmi2Reset, to throw away what an earlier slave left,
  * and right after it, to keep what the slave it constructed offers. Called under load_lock. */
 static void native_bind(Front* front, int keep)
 {
     const PythonAPI* py = running_python();
     if (py == NULL) {
-        native_drop(front, NULL); /* without Python there never was a step */
+        native_drop(front, NULL); /* without Python there never was a plan */
         return;
     }
     int gil = py->GILEnsure();
@@ -560,20 +690,18 @@ static void native_bind(Front* front, int keep)
     void* modules = py->SysGetObject("modules");                                /* borrowed */
     void* module = modules ? py->DictItem(modules, "pan_fmu.fmi.slave") : NULL; /* borrowed */
     void* claim = module ? py->Attribute(module, "claim_native") : NULL;
-    void* claimed = claim ? py->CallObject(claim, NULL) : NULL; /* (table, step) */
+    void* claimed = claim ? py->CallObject(claim, NULL) : NULL; /* (table, slave) */
     void* table = claimed ? py->TupleItem(claimed, 0) : NULL;   /* borrowed */
-    void* step = claimed ? py->TupleItem(claimed, 1) : NULL;    /* borrowed */
+    void* slave = claimed ? py->TupleItem(claimed, 1) : NULL;   /* borrowed */
     char* data = NULL;
     ssize_t size = 0;
-    if (keep && table != NULL && step != NULL && step != py->None
-        && py->AsBytes(table, &data, &size) == 0 && size > 0
+    if (keep && table != NULL && py->AsBytes(table, &data, &size) == 0 && size > 0
         && size % (ssize_t)sizeof(MemoryEntry) == 0) {
         front->memory = (MemoryEntry*)malloc((size_t)size);
         if (front->memory != NULL) {
             memcpy(front->memory, data, (size_t)size);
             front->memory_count = (size_t)size / sizeof(MemoryEntry);
-            py->IncRef(step);
-            front->step = step;
+            if (slave != NULL && slave != py->None) front->native = native_plan(py, slave);
             front->python = py;
         }
     }
@@ -584,12 +712,12 @@ static void native_bind(Front* front, int keep)
 }
 
 /* native_drop() for fmi2FreeInstance, which runs without the GIL. A Python that has stopped
- * already (a host that frees at exit) keeps the step's reference. */
+ * already (a host that frees at exit) keeps the plan's references. */
 static void native_free(Front* front)
 {
-    const PythonAPI* py = front->step != NULL ? front->python : NULL;
+    const PythonAPI* py = front->native != NULL ? front->python : NULL;
     if (py == NULL || !py->IsInitialized()) {
-        front->step = NULL;
+        front->native = NULL;
         native_drop(front, NULL);
         return;
     }
@@ -688,14 +816,97 @@ static const char* text_of(const PythonAPI* py, void* object)
     return text != NULL ? text : "";
 }
 
-/* What front_step returned when the step logged or asked to stop: (ok, [(status, category,
- * text), ...]). Hands the messages to front_logger, as PythonFMU's fmi2DoStep hands its log
- * queue to the logger, and returns fmi2Discard for a do_step that returned False, as PythonFMU
- * does; fmi2Error for anything else. With the GIL held. */
-static fmi2Status step_report(Front* front, const PythonAPI* py, void* report)
+/* (t, h) on the grid start + k h0 when both are within 1e-6 h0 of it, h0 the first step size;
+ * otherwise as the host gave them: BlockSlave._on_grid, the same operations in the same order
+ * (nearbyint rounds half to even, as Python's round). */
+static void on_grid(Front* front, fmi2Real* t, fmi2Real* h)
 {
-    void* ok = py->TupleItem(report, 0);          /* borrowed */
-    void* messages = py->TupleItem(report, 1);    /* borrowed */
+    if (!front->has_grid) {
+        front->grid_step = *h;
+        front->has_grid = fmi2True;
+    }
+    double h0 = front->grid_step, tol = 1e-6 * h0;
+    if (!(h0 > 0.0 && fabs(*h - h0) <= tol && isfinite(*t))) return;
+    double grid = front->start_time + nearbyint((*t - front->start_time) / h0) * h0;
+    if (fabs(grid - *t) <= tol) {
+        *t = grid;
+        *h = h0;
+    }
+}
+
+/* Whether every element of every input of the plan is finite. */
+static int inputs_finite(const NativeStep* native)
+{
+    for (size_t i = 0; i < native->inputs; ++i) {
+        const double* x = (const double*)(uintptr_t)native->plan[i].address;
+        for (int64_t j = 0; j < native->plan[i].count; ++j)
+            if (!isfinite(x[j])) return 0;
+    }
+    return 1;
+}
+
+/* The elements of output value into slot: a float, an int, or a C-contiguous buffer of count
+ * float64 (Real) or int64 (Integer) elements; a Real's elements finite. 0 for anything else:
+ * the slave's front_write then writes the outputs, or finds what is wrong with them. */
+static int stage_value(const PythonAPI* py, void* value, const StepEntry* entry, uint64_t* slot)
+{
+    void* type = ((PyObjectHead*)value)->type;
+    if (entry->count == 1 && entry->kind == STEP_REAL && type == py->FloatType) {
+        double x = py->AsDouble(value);
+        memcpy(slot, &x, sizeof(x));
+        return isfinite(x);
+    }
+    if (entry->count == 1 && entry->kind == STEP_INTEGER && type == py->LongType) {
+        long long n = py->AsLongLong(value);
+        memcpy(slot, &n, sizeof(n));
+        return !(n == -1 && py->Occurred() != NULL);
+    }
+    PyBufferView view;
+    if (py->GetBuffer(value, &view, BUFFER_C_CONTIGUOUS_FORMAT) != 0) return 0;
+    const char* format = view.format != NULL ? view.format : "B";
+    if (format[0] == '<' || format[0] == '=') ++format;
+    int ok = view.itemsize == 8 && view.len == entry->count * 8
+             && (entry->kind == STEP_REAL ? strcmp(format, "d") == 0
+                                          : strcmp(format, "q") == 0 || strcmp(format, "l") == 0);
+    if (ok) memcpy(slot, view.buf, (size_t)view.len);
+    for (int64_t j = 0; ok && entry->kind == STEP_REAL && j < entry->count; ++j) {
+        double x;
+        memcpy(&x, slot + j, sizeof(x));
+        ok = isfinite(x);
+    }
+    py->ReleaseBuffer(&view);
+    return ok;
+}
+
+/* Write the block's outputs in place if every one stages (stage_value); 0 if one does not, and
+ * nothing is written. With the GIL held. */
+static int write_outputs(const PythonAPI* py, NativeStep* native, void* outputs)
+{
+    uint64_t* slot = native->stage;
+    for (size_t i = native->inputs; i < native->count; ++i) {
+        void* name = py->TupleItem(native->names, (ssize_t)(i - native->inputs)); /* borrowed */
+        void* value = name != NULL ? py->GetAttr(outputs, name) : NULL;
+        int staged = value != NULL && stage_value(py, value, &native->plan[i], slot);
+        py->DecRef(value);
+        if (!staged) {
+            py->Clear();
+            return 0;
+        }
+        slot += native->plan[i].count;
+    }
+    slot = native->stage;
+    for (size_t i = native->inputs; i < native->count; ++i) {
+        memcpy((void*)(uintptr_t)native->plan[i].address, slot, (size_t)native->plan[i].count * 8);
+        slot += native->plan[i].count;
+    }
+    return 1;
+}
+
+/* Hand the messages the slave logged (front_messages) to front_logger, as PythonFMU's
+ * fmi2DoStep hands its log queue to the logger. With the GIL held; 0 if they could not be read. */
+static int report_messages(Front* front, const PythonAPI* py)
+{
+    void* messages = py->CallObject(front->native->front_messages, NULL);
     ssize_t count = messages != NULL ? py->ListSize(messages) : -1;
     for (ssize_t i = 0; i < count; ++i) {
         void* message = py->ListItem(messages, i);                     /* borrowed */
@@ -705,44 +916,63 @@ static fmi2Status step_report(Front* front, const PythonAPI* py, void* report)
         front_logger(front, front->name, kind, text_of(py, py->TupleItem(message, 1)),
                      text_of(py, py->TupleItem(message, 2)));
     }
-    int truth = ok != NULL ? py->IsTrue(ok) : -1;
+    py->DecRef(messages);
     py->Clear();
-    if (count < 0 || truth < 0) {
-        front_logger(front, front->name, fmi2Error, "logStatusError",
-                     "fmi2DoStep: the slave's front_step returned no (ok, messages)");
-        return fmi2Error;
-    }
-    return truth ? fmi2OK : fmi2Discard;
+    return count >= 0;
 }
 
-/* fmi2DoStep by the slave's front_step(t, h): None when the step logged nothing and do_step
- * returned True, else see step_report(). An exception is fatal, as in PythonFMU. */
+/* Call a method of the step plan with (t, h), or (outputs, t, h); the result (a new
+ * reference), NULL if it raised. */
+static void* call_step(const PythonAPI* py, void* method, void* outputs, fmi2Real t, fmi2Real h)
+{
+    void* start = py->Float(t);
+    void* length = py->Float(h);
+    void* result = NULL;
+    if (start != NULL && length != NULL)
+        result = outputs != NULL ? py->Call2(method, outputs, start, length, NULL)
+                                 : py->Call2(method, start, length, NULL);
+    py->DecRef(start);
+    py->DecRef(length);
+    return result;
+}
+
+/* fmi2DoStep by the step plan (section 6). The slave's Python raising is fatal, as in
+ * PythonFMU. */
 static fmi2Status native_step(Front* front, fmi2Real t, fmi2Real h)
 {
     const PythonAPI* py = front->python;
+    NativeStep* native = front->native;
+    fmi2Real grid_t = t, grid_h = h;
+    on_grid(front, &grid_t, &grid_h);
     int gil = py->GILEnsure();
-    void* start = py->Float(t);
-    void* length = py->Float(h);
-    void* report = start != NULL && length != NULL ? py->Call2(front->step, start, length, NULL)
-                                                   : NULL;
-    py->DecRef(start);
-    py->DecRef(length);
     front->worst = fmi2OK;
+    void* done = NULL;
+    if (inputs_finite(native)) {
+        void* outputs = call_step(py, native->front_step, NULL, grid_t, grid_h);
+        done = outputs;
+        if (outputs != NULL && outputs != py->None && !write_outputs(py, native, outputs)) {
+            done = call_step(py, native->front_write, outputs, grid_t, grid_h);
+            py->DecRef(outputs);
+        }
+    } else {
+        done = call_step(py, native->checked_step, NULL, grid_t, grid_h);
+    }
     fmi2Status status = fmi2OK;
-    if (report == NULL) {
+    if (done == NULL) {
         char text[MESSAGE_SIZE], message[MESSAGE_SIZE + 64];
         exception_text(py, text, sizeof(text));
         snprintf(message, sizeof(message), "fmi2DoStep: the slave raised: %s", text);
         front_logger(front, front->name, fmi2Fatal, "logStatusFatal", message);
         status = fmi2Fatal;
-    } else if (report != py->None) {
-        status = step_report(front, py, report);
     }
-    py->DecRef(report);
+    py->DecRef(done);
+    if (py->ListSize(native->queue) > 0 && !report_messages(front, py)) {
+        front_logger(front, front->name, fmi2Error, "logStatusError",
+                     "fmi2DoStep: the slave's messages could not be read");
+    }
     py->GILRelease(gil);
     front->stepped = fmi2True;
-    front->terminated = status == fmi2Discard;
-    front->last_time = status == fmi2Discard ? t : t + h;
+    front->last_time = t + h;
     return merged(front, status);
 }
 
@@ -887,6 +1117,8 @@ fmi2Status fmi2Reset(fmi2Component c)
     if (front->fatal) return refused(front, "fmi2Reset");
     pthread_mutex_lock(&load_lock);
     native_bind(front, 0); /* as in fmi2Instantiate: what an earlier slave left goes */
+    front->start_time = 0.0; /* the new slave's grid: BlockSlave.__init__ */
+    front->has_grid = fmi2False;
     front->worst = fmi2OK;
     fmi2Status status = merged(front, inner(C));
     if (status <= fmi2Warning) native_bind(front, 1);
@@ -894,10 +1126,17 @@ fmi2Status fmi2Reset(fmi2Component c)
     return status;
 }
 
-FORWARD(fmi2SetupExperiment,
-        (fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance, fmi2Real startTime,
-         fmi2Boolean stopTimeDefined, fmi2Real stopTime),
-        (C, toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime))
+/* The start of the grid of native steps, as the slave's setup_experiment sets its own. */
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
+                               fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime)
+{
+    if (ALIVE(c)) {
+        ((Front*)c)->start_time = startTime;
+        ((Front*)c)->has_grid = fmi2False;
+    }
+    FORWARD_BODY(fmi2SetupExperiment,
+                 (C, toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime))
+}
 FORWARD(fmi2EnterInitializationMode, (fmi2Component c), (C))
 FORWARD(fmi2ExitInitializationMode, (fmi2Component c), (C))
 FORWARD(fmi2Terminate, (fmi2Component c), (C))
@@ -950,7 +1189,7 @@ FORWARD(fmi2GetRealOutputDerivatives,
 /* A step of a slave that offered its step is made by the front (section 6). */
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior)
 {
-    if (ALIVE(c) && ((Front*)c)->step != NULL) return native_step((Front*)c, t, h);
+    if (ALIVE(c) && ((Front*)c)->native != NULL) return native_step((Front*)c, t, h);
     FORWARD_BODY(fmi2DoStep, (C, t, h, noSetPrior))
 }
 
@@ -970,15 +1209,8 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real* 
 FORWARD(fmi2GetIntegerStatus, (fmi2Component c, const fmi2StatusKind s, fmi2Integer* v),
         (C, s, v))
 
-/* After a native step the front knows whether the slave asked to stop, PythonFMU does not. */
-fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean* v)
-{
-    if (ALIVE(c) && ((Front*)c)->stepped && s == fmi2Terminated && v != NULL) {
-        *v = ((Front*)c)->terminated;
-        return fmi2OK;
-    }
-    FORWARD_BODY(fmi2GetBooleanStatus, (C, s, v))
-}
+FORWARD(fmi2GetBooleanStatus, (fmi2Component c, const fmi2StatusKind s, fmi2Boolean* v),
+        (C, s, v))
 
 FORWARD(fmi2GetStringStatus, (fmi2Component c, const fmi2StatusKind s, fmi2String* v),
         (C, s, v))

@@ -47,7 +47,6 @@ import json
 import threading
 import warnings
 import weakref
-from collections.abc import Callable
 from functools import partial
 from math import isfinite
 from typing import Any, ClassVar
@@ -82,6 +81,11 @@ MEMORY_ENTRY = np.dtype([("address", "<u8"), ("kind", "<i8")])
 MEMORY_REAL, MEMORY_INTEGER, MEMORY_SETTABLE = 1, 2, 4
 #: the kind of the elements of an array of each dtype the table serves
 _MEMORY_KINDS = {np.dtype(np.float64): MEMORY_REAL, np.dtype(np.int64): MEMORY_INTEGER}
+
+#: one entry of :meth:`BlockSlave.front_plan`: an input or output of the block's step
+STEP_ENTRY = np.dtype([("address", "<u8"), ("count", "<i8"), ("kind", "<i8")])
+#: kinds of a step entry: an input (float64), a Real output (float64), an Integer one (int64)
+STEP_INPUT, STEP_REAL, STEP_INTEGER = 1, 2, 3
 
 #: thread id -> the slave last constructed on that thread (see :func:`claim_native`)
 _CONSTRUCTED: dict[int, weakref.ref] = {}
@@ -162,9 +166,9 @@ def _non_finite_elements(name: str, value: np.ndarray) -> list[str]:
 
 def _finite(value: Any) -> bool:
     """Whether every element of a block's Real output (an array or a number) is finite."""
-    if isinstance(value, float):
-        return isfinite(value)
-    return all_finite(value.ravel() if type(value) is np.ndarray else np.ravel(value))
+    if type(value) is np.ndarray:
+        return all_finite(value.ravel())
+    return isfinite(value) if isinstance(value, float) else all_finite(np.ravel(value))
 
 
 def _variable_type(value: np.ndarray) -> type:
@@ -420,45 +424,93 @@ class BlockSlave(Fmi2Slave):
         return f"{', '.join(bad)} must be finite" if bad else None
 
     def do_step(self, current_time: float, step_size: float) -> bool:
-        current_time, step_size = self._on_grid(current_time, step_size)
-        if self.block is None:
-            self.log(f"t = {current_time:g} s: {self.failure}; outputs held", Fmi2Status.error)
-            return True
-        inputs = self._block_inputs(current_time)
-        try:
-            outputs = self.block.step(current_time, step_size, **inputs)
-        except Exception as exc:  # the FMU boundary: report, never raise into the host
-            self.log(f"t = {current_time:g} s: step failed, outputs held: {exc}", Fmi2Status.error)
-            return True
-        bad = self._write_outputs(outputs)
-        if bad:
-            self.failure = (f"stopped at t = {current_time:g} s, where the state of "
-                            f"{type(self.block).__name__} stopped being finite")
-            self.block = None
-            self.log(f"t = {current_time:g} s: step of h = {step_size:g} s: the state of the "
-                     f"block is no longer finite ({', '.join(bad)}); outputs held at their last "
-                     "finite values", Fmi2Status.error)
+        return self.checked_step(*self._on_grid(current_time, step_size))
+
+    def checked_step(self, t: float, h: float) -> bool:
+        """The step from t (on the grid) with every check in Python: the inputs (a NaN or Inf
+        handed over as :meth:`_non_finite_input` says), the block, the outputs."""
+        if self._alive(t):
+            outputs = self._step_block(t, h, self._block_inputs(t))
+            if outputs is not None:
+                self.front_write(outputs, t, h)
         return True
 
-    def front_step(self, current_time: float, step_size: float
-                   ) -> tuple[bool, list[tuple[int, str, str]]] | None:
-        """:meth:`do_step` as the FMU's native front calls it, in place of PythonFMU's
-        ``fmi2DoStep``.
+    def _alive(self, t: float) -> bool:
+        """Whether the block runs; if it stopped, the step is logged as holding the outputs."""
+        if self.block is None:
+            self.log(f"t = {t:g} s: {self.failure}; outputs held", Fmi2Status.error)
+        return self.block is not None
 
-        Returns
-        -------
-        None or (bool, list of (int, str, str))
-            None when :meth:`do_step` returned True and logged nothing (nearly every step);
-            else what it returned and the messages it logged, as (status, category, text),
-            taken out of the log queue that PythonFMU's call would have handed to the host.
+    def _step_block(self, t: float, h: float, inputs: dict[str, Any]) -> Any:
+        """The block's step and its outputs; None (logged, outputs held) if it raised."""
+        try:
+            outputs = self.block.step(t, h, **inputs)
+        except Exception as exc:  # the FMU boundary: report, never raise into the host
+            self.log(f"t = {t:g} s: step failed, outputs held: {exc}", Fmi2Status.error)
+            outputs = None
+        self._stepped()
+        return outputs
+
+    def _stepped(self) -> None:
+        """Called after every step of the block (raised or not): a slave that logs what its
+        block noted overrides it."""
+
+    def front_write(self, outputs: Any, t: float, h: float) -> None:
+        """Write the block's outputs into the variables; if one is not finite, write none,
+        stop the block and log which elements (the outputs hold their last finite values)."""
+        bad = self._write_outputs(outputs)
+        if bad:
+            self.failure = (f"stopped at t = {t:g} s, where the state of "
+                            f"{type(self.block).__name__} stopped being finite")
+            self.block = None
+            self.log(f"t = {t:g} s: step of h = {h:g} s: the state of the block is no longer "
+                     f"finite ({', '.join(bad)}); outputs held at their last finite values",
+                     Fmi2Status.error)
+
+    # --- the step as the native front makes it -----------------------------------------------
+    #
+    # The front (pan_fmu/fmi/front.c) answers fmi2DoStep with these, so that the checks of a
+    # step run in C: it puts (t, h) on the grid as _on_grid does, and checks that every input
+    # element is finite; then front_step steps the block on plain copies of the inputs, and
+    # the front checks the outputs and writes them in place when every element is finite and
+    # each is a float, an int or a float64 / int64 array of the variable's size. Anything else
+    # goes the Python way: an input with a NaN or Inf to checked_step, an output to
+    # front_write.
+
+    def front_step(self, t: float, h: float) -> Any:
+        """The block's step for the native front, whose (t, h) is on the grid and whose
+        every input element is finite: its outputs, or None (logged) if none are to be written.
         """
-        ok = self.do_step(current_time, step_size)
-        queue = self.log_queue
-        if ok and not queue:
+        if not self._alive(t):
             return None
-        messages = [(int(m.status), m.category or "", str(m.msg)) for m in queue]
-        queue.clear()
-        return bool(ok), messages
+        inputs = {name: array.item() if scalar else array.copy()
+                  for name, array, _, scalar in self._step_inputs}
+        self.last_finite.update(inputs)
+        return self._step_block(t, h, inputs)
+
+    def front_messages(self) -> list[tuple[int, str, str]]:
+        """The messages logged since the last call, as (status, category, text), taken out of
+        the log queue that PythonFMU's fmi2DoStep would have handed to the host."""
+        messages = [(int(m.status), m.category or "", str(m.msg)) for m in self.log_queue]
+        self.log_queue.clear()
+        return messages
+
+    def front_plan(self) -> tuple[bytes, tuple[str, ...]] | None:
+        """What the front needs to make the step: one :data:`STEP_ENTRY` per block input
+        (address of its first element, element count, :data:`STEP_INPUT`) and per output
+        (:data:`STEP_REAL` or :data:`STEP_INTEGER`), and the outputs' names in that order;
+        None if an input is not float64 or an output not float64 or int64 (C-contiguous), or
+        if a subclass makes its own :meth:`do_step`: every step then goes through PythonFMU."""
+        if type(self).do_step is not BlockSlave.do_step:
+            return None  # a step of its own: the front must call it
+        entries = [(flat, STEP_INPUT) for _, _, flat, _ in self._step_inputs]
+        entries += [(array, STEP_REAL if real else STEP_INTEGER)
+                    for _, array, real in self._step_outputs]
+        dtypes = {STEP_INPUT: np.float64, STEP_REAL: np.float64, STEP_INTEGER: np.int64}
+        if any(a.dtype != dtypes[kind] or not a.flags.c_contiguous for a, kind in entries):
+            return None
+        plan = np.array([(a.ctypes.data, a.size, kind) for a, kind in entries], dtype=STEP_ENTRY)
+        return plan.tobytes(), tuple(name for name, _, _ in self._step_outputs)
 
     def _block_inputs(self, t: float) -> dict[str, Any]:
         """The block's inputs: a float for a scalar, a copy of an array; an input with a NaN
@@ -584,7 +636,7 @@ class BlockSlave(Fmi2Slave):
         if h0 is None:
             h0 = self.grid_step = h
         tol = 1e-6 * h0
-        if not (h0 > 0.0 and abs(h - h0) <= tol):
+        if not (h0 > 0.0 and abs(h - h0) <= tol and isfinite(t)):
             return t, h
         on_grid = self.start_time + round((t - self.start_time) / h0) * h0
         return (on_grid, h0) if abs(on_grid - t) <= tol else (t, h)
@@ -702,9 +754,10 @@ class BlockSlave(Fmi2Slave):
         return structure
 
 
-def claim_native() -> tuple[bytes, Callable[[float, float], Any] | None]:
+def claim_native() -> tuple[bytes, BlockSlave | None]:
     """What the slave last constructed on this thread offers the FMU's native front: its
-    :meth:`BlockSlave.memory_table` and its :meth:`BlockSlave.front_step`.
+    :meth:`BlockSlave.memory_table`, and itself, for :meth:`BlockSlave.front_plan` and the
+    other ``front_*`` methods.
 
     The front calls it right after PythonFMU's ``fmi2Instantiate`` (or ``fmi2Reset``) returned,
     on the same thread, to learn where the new instance keeps its variables and how to step
@@ -712,7 +765,7 @@ def claim_native() -> tuple[bytes, Callable[[float, float], Any] | None]:
     ``(b"", None)`` (every call then goes through PythonFMU) if there is none.
     """
     slave = _CONSTRUCTED.pop(threading.get_ident(), lambda: None)()
-    return (b"", None) if slave is None else (slave.memory_table(), slave.front_step)
+    return (b"", None) if slave is None else (slave.memory_table(), slave)
 
 
 def scenario_experiment(scenario: Any) -> DefaultExperiment:

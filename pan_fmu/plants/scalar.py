@@ -5,9 +5,9 @@ Casavola & Garone), faults (45). *Assumption* (ours): the plant is continuous-ti
 integrated exactly under a zero-order hold of u over each communication step (the closed form
 of the matrix exponential of the augmented system, what python-control's ``c2d(..., "zoh")``
 computes; a test checks they agree, and ``ScalarPlant.system`` gives the python-control
-StateSpace; python-control itself is imported only there, so the FMUs need just NumPy). The paper's discrete
-reading x(t+1) = 1.2 x + B W u with gain -2.2 would make the closed loop x(t+1) = -x(t) only
-marginally stable.
+StateSpace; python-control itself is imported only there, so the FMUs need just NumPy). The
+paper's discrete reading x(t+1) = 1.2 x + B W u with gain -2.2 would make the closed loop
+x(t+1) = -x(t) only marginally stable.
 
 The blocks share the contract of docs/closed-loop.md "Timing convention" (see
 :mod:`pan_fmu.blocks`); the controller that closes the loop is
