@@ -15,13 +15,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
+from pythonfmu.enums import Fmi2Status
 from test_fmus import FMI_WARNING, last_status
 from test_memory_table import _Driven, _without_front
 
+from pan_fmu.fmi import slave as slave_module
 from pan_fmu.fmi.slave import BlockSlave
 
 LAST_SUCCESSFUL_TIME, TERMINATED = 2, 3  # fmi2StatusKind
-ERROR = 3
+ERROR, FATAL = 3, 4
 #: FMPy's call logger's name of each fmi2Status
 STATUS_NAMES = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL"]
 H = 0.1
@@ -43,6 +45,13 @@ def _made(fmus, tmp_path, name: str = "Allocator_n1m3"):
 def pair(fmus, tmp_path):
     with _made(fmus, tmp_path) as made:
         yield made
+
+
+def _abandon(driven: _Driven) -> None:
+    """Close nothing more of an instance after fmi2Fatal: the front's is freed by the test;
+    PythonFMU's binary alone, whose fmi2DoStep destroyed its Python instance, crashes the
+    process in a later garbage collection if it is freed, so it is left as it is."""
+    driven.fmu.terminate = driven.fmu.freeInstance = lambda: None
 
 
 def _step(driven: _Driven, k: int, row: np.ndarray) -> str:
@@ -182,7 +191,9 @@ def test_a_slave_with_a_step_of_its_own_has_no_plan():
 
 
 def test_a_slave_that_raises_is_fatal_and_the_instance_refuses_calls_after(pair, monkeypatch):
+    """Fatal, after the messages the step logged before it raised (PythonFMU's order)."""
     def broken(self, t, h, inputs):
+        self.log("logged before the raise", Fmi2Status.warning)
         raise RuntimeError("a bug in the slave")
 
     monkeypatch.setattr(BlockSlave, "_step_block", broken)
@@ -191,11 +202,45 @@ def test_a_slave_that_raises_is_fatal_and_the_instance_refuses_calls_after(pair,
     row = np.zeros(len(fronted.inputs))
     assert [_step(driven, 0, row) for driven in pair] == ["FATAL"] * 2
     for driven in pair:
-        assert any("a bug in the slave" in message for _, message in driven.log)
+        assert [status for status, _ in driven.log] == [FMI_WARNING, FATAL]
+        assert driven.log[0][1] == "logged before the raise"
+    assert "RuntimeError: a bug in the slave" in fronted.log[-1][1]
     with pytest.raises(FMICallException) as refused:  # refused, never into a failed instance
         fronted.fmu.doStep(H, H)
     assert refused.value.status == ERROR
     assert "refused" in fronted.log[-1][1]
-    for driven in list(pair):  # after fmi2Fatal only fmi2FreeInstance is left
-        pair.remove(driven)
-        driven.fmu.freeInstance()
+    fronted.fmu.freeInstance()  # after fmi2Fatal only fmi2FreeInstance is left
+    for driven in pair:
+        _abandon(driven)
+
+
+@pytest.mark.parametrize("shape", [(3, 1), (1, 3), ()])
+def test_an_output_of_another_shape_is_numpys_to_take_or_refuse(fmus, tmp_path, monkeypatch,
+                                                                shape):
+    """w of shape (3, 1), (1, 3) or () for a variable of shape (3,): the front leaves it to the
+    slave's Python, where numpy broadcasts it or refuses it, as for PythonFMU alone."""
+    from pan_fmu.plants.scalar import PlantOutputs, ScalarPlant
+
+    step = ScalarPlant.step
+    monkeypatch.setattr(ScalarPlant, "step", lambda self, t, h, u: PlantOutputs(
+        step(self, t, h, u).x, np.full(shape, 0.5)))
+    with _made(fmus, tmp_path, "ScalarPlant") as (fronted, alone):
+        statuses = [_step(driven, 0, np.ones(len(driven.inputs))) for driven in (fronted, alone)]
+        assert statuses == (["FATAL"] * 2 if shape == (3, 1) else ["OK"] * 2)
+        if shape != (3, 1):
+            assert fronted.fmu.getReal(fronted.reals) == alone.fmu.getReal(alone.reals)
+        else:
+            fronted.fmu.freeInstance()
+            for driven in (fronted, alone):
+                _abandon(driven)
+
+
+def test_a_front_of_another_layout_leaves_every_call_to_pythonfmu(fmus, tmp_path, monkeypatch):
+    """An FMU built by another version of pan_fmu, in a process that imported this one: the
+    versions differ, the front reads neither table nor plan, and nothing is lost."""
+    monkeypatch.setattr(slave_module, "NATIVE_VERSION", slave_module.NATIVE_VERSION + 1)
+    calls = _counting(monkeypatch, ("front_step", "do_step"))
+    with _made(fmus, tmp_path, "ScalarController") as (fronted, alone):
+        inputs = np.linspace(-1.0, 1.0, 5 * len(fronted.inputs)).reshape(5, -1)
+        assert fronted.run(inputs, H) == alone.run(inputs, H)
+    assert calls == {"front_step": 0, "do_step": 10}

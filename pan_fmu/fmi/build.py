@@ -121,7 +121,9 @@ def compile_front(dest: Path) -> Path | None:
     output = dest / "front.so"
     headers = Path(fmpy.__file__).parent / "c-code"
     names = [f'-DINNER_NAME="{INNER_BINARY}"', f'-DPYTHON_RECORD="{PYTHON_RECORD}"']
-    command = ["cc", "-shared", "-fPIC", "-O2", "-Wall", "-Wno-format-truncation", f"-I{headers}",
+    # -ffp-contract=off: no fused multiply-add, so the front's time grid is Python's to the bit
+    command = ["cc", "-shared", "-fPIC", "-O2", "-ffp-contract=off", "-Wall",
+               "-Wno-format-truncation", f"-I{headers}",
                *names, str(FRONT_SOURCE), "-o", str(output), "-ldl", "-lpthread", "-lm"]
     try:
         subprocess.run(command, check=True, capture_output=True, text=True)

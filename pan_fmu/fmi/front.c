@@ -69,6 +69,10 @@
 #error "compile with -DINNER_NAME=... -DPYTHON_RECORD=... (pan_fmu.fmi.build.compile_front)"
 #endif
 #define MESSAGE_SIZE 4096
+/* the layout of the memory table and the step plan this front reads: the slave module's
+ * NATIVE_VERSION must be the same, else every call goes through PythonFMU (an FMU built by
+ * another version of pan_fmu, run in a process that imported this one, or the other way) */
+#define NATIVE_VERSION 1
 
 /* One entry of the slave's memory table (pan_fmu.fmi.slave.MEMORY_ENTRY), by value reference */
 typedef struct {
@@ -84,6 +88,8 @@ typedef struct {
     uint64_t address; /* of the first float64 (input, Real output) or int64 (Integer output) */
     int64_t count;    /* elements */
     int64_t kind;     /* STEP_* below */
+    int64_t ndim;     /* of the variable: 0, 1 or 2 */
+    int64_t shape[2]; /* its first ndim dimensions */
 } StepEntry;
 
 enum { STEP_INPUT = 1, STEP_REAL = 2, STEP_INTEGER = 3 };
@@ -454,13 +460,17 @@ static void exception_text(const PythonAPI* api, char* out, size_t size)
 {
     void *type = NULL, *value = NULL, *traceback = NULL;
     api->Fetch(&type, &value, &traceback);
+    void* name = type ? api->Attribute(type, "__name__") : NULL;
+    const char* type_name = name ? api->AsUTF8(name) : NULL;
     void* text = value ? api->Str(value) : NULL;
     const char* utf8 = text ? api->AsUTF8(text) : NULL;
-    snprintf(out, size, "%s", utf8 ? utf8 : "unknown error");
-    if (text) api->DecRef(text);
-    if (type) api->DecRef(type);
-    if (value) api->DecRef(value);
-    if (traceback) api->DecRef(traceback);
+    snprintf(out, size, "%s: %s", type_name ? type_name : "exception", utf8 ? utf8 : "");
+    api->DecRef(name); /* Py_DecRef takes NULL */
+    api->DecRef(text);
+    api->DecRef(type);
+    api->DecRef(value);
+    api->DecRef(traceback);
+    api->Clear(); /* what str() or the name may have raised */
 }
 
 /* Start Python in a host that has none. Returns 1 when Python is running (already, or now),
@@ -602,19 +612,21 @@ static const PythonAPI* running_python(void)
     return resolved == 1 && api.IsInitialized() ? &api : NULL;
 }
 
-/* Release a step plan (with the GIL held). */
+/* Release a step plan (with the GIL held; py NULL: a Python that has stopped keeps the
+ * objects). */
 static void native_release(NativeStep* native, const PythonAPI* py)
 {
     void* objects[] = {native->front_step, native->checked_step, native->front_write,
                        native->front_messages, native->queue, native->names};
-    for (size_t i = 0; i < sizeof(objects) / sizeof(objects[0]); ++i) py->DecRef(objects[i]);
+    for (size_t i = 0; py != NULL && i < sizeof(objects) / sizeof(objects[0]); ++i)
+        py->DecRef(objects[i]);
     free(native->plan);
     free(native->stage);
     free(native);
 }
 
 /* Forget the slave's table and step plan (py: the running Python, with the GIL held; NULL when
- * the front holds no plan). */
+ * there is none running). */
 static void native_drop(Front* front, const PythonAPI* py)
 {
     free(front->memory);
@@ -622,7 +634,6 @@ static void native_drop(Front* front, const PythonAPI* py)
     front->memory_count = 0;
     if (front->native != NULL) native_release(front->native, py);
     front->native = NULL;
-    front->stepped = fmi2False;
 }
 
 /* The step plan of a slave (slave.front_plan() and its front_* methods), or NULL: the steps
@@ -645,10 +656,14 @@ static NativeStep* native_plan(const PythonAPI* py, void* slave)
         ok = native->plan != NULL;
     }
     size_t elements = 0;
-    for (size_t i = 0; ok && i < native->count; ++i) {
-        memcpy(&native->plan[i], data + i * sizeof(StepEntry), sizeof(StepEntry));
-        if (native->plan[i].kind == STEP_INPUT) native->inputs = i + 1;
-        else elements += (size_t)native->plan[i].count;
+    for (size_t i = 0; ok && i < native->count; ++i) { /* inputs first, then outputs */
+        StepEntry* entry = &native->plan[i];
+        memcpy(entry, data + i * sizeof(StepEntry), sizeof(StepEntry));
+        if (entry->kind == STEP_INPUT) native->inputs = i + 1;
+        else elements += (size_t)entry->count;
+        ok = entry->count >= 0 && entry->ndim >= 0 && entry->ndim <= 2
+             && (entry->kind == STEP_INPUT ? native->inputs == i + 1
+                                           : entry->kind == STEP_REAL || entry->kind == STEP_INTEGER);
     }
     if (ok) {
         native->stage = (uint64_t*)malloc((elements + 1) * sizeof(uint64_t));
@@ -690,12 +705,14 @@ static void native_bind(Front* front, int keep)
     void* modules = py->SysGetObject("modules");                                /* borrowed */
     void* module = modules ? py->DictItem(modules, "pan_fmu.fmi.slave") : NULL; /* borrowed */
     void* claim = module ? py->Attribute(module, "claim_native") : NULL;
-    void* claimed = claim ? py->CallObject(claim, NULL) : NULL; /* (table, slave) */
-    void* table = claimed ? py->TupleItem(claimed, 0) : NULL;   /* borrowed */
-    void* slave = claimed ? py->TupleItem(claimed, 1) : NULL;   /* borrowed */
+    void* claimed = claim ? py->CallObject(claim, NULL) : NULL; /* (version, table, slave) */
+    void* version = claimed ? py->TupleItem(claimed, 0) : NULL; /* borrowed */
+    void* table = claimed ? py->TupleItem(claimed, 1) : NULL;   /* borrowed */
+    void* slave = claimed ? py->TupleItem(claimed, 2) : NULL;   /* borrowed */
     char* data = NULL;
     ssize_t size = 0;
-    if (keep && table != NULL && py->AsBytes(table, &data, &size) == 0 && size > 0
+    if (keep && version != NULL && py->AsLong(version) == NATIVE_VERSION && table != NULL
+        && py->AsBytes(table, &data, &size) == 0 && size > 0
         && size % (ssize_t)sizeof(MemoryEntry) == 0) {
         front->memory = (MemoryEntry*)malloc((size_t)size);
         if (front->memory != NULL) {
@@ -717,7 +734,6 @@ static void native_free(Front* front)
 {
     const PythonAPI* py = front->native != NULL ? front->python : NULL;
     if (py == NULL || !py->IsInitialized()) {
-        front->native = NULL;
         native_drop(front, NULL);
         return;
     }
@@ -816,9 +832,18 @@ static const char* text_of(const PythonAPI* py, void* object)
     return text != NULL ? text : "";
 }
 
+/* Python's round() of a finite float, as a float: CPython's own algorithm (half to even, in
+ * any rounding mode), and +0 for a zero (Python's round gives an int, which has no sign). */
+static double python_round(double x)
+{
+    double rounded = round(x);
+    if (fabs(x - rounded) == 0.5) rounded = 2.0 * round(x / 2.0);
+    return rounded == 0.0 ? 0.0 : rounded;
+}
+
 /* (t, h) on the grid start + k h0 when both are within 1e-6 h0 of it, h0 the first step size;
  * otherwise as the host gave them: BlockSlave._on_grid, the same operations in the same order
- * (nearbyint rounds half to even, as Python's round). */
+ * (compiled with -ffp-contract=off, so that start + k h0 is rounded twice, as in Python). */
 static void on_grid(Front* front, fmi2Real* t, fmi2Real* h)
 {
     if (!front->has_grid) {
@@ -826,8 +851,10 @@ static void on_grid(Front* front, fmi2Real* t, fmi2Real* h)
         front->has_grid = fmi2True;
     }
     double h0 = front->grid_step, tol = 1e-6 * h0;
-    if (!(h0 > 0.0 && fabs(*h - h0) <= tol && isfinite(*t))) return;
-    double grid = front->start_time + nearbyint((*t - front->start_time) / h0) * h0;
+    if (!(h0 > 0.0 && fabs(*h - h0) <= tol)) return;
+    double k = (*t - front->start_time) / h0;
+    if (!isfinite(k)) return;
+    double grid = front->start_time + python_round(k) * h0;
     if (fabs(grid - *t) <= tol) {
         *t = grid;
         *h = h0;
@@ -845,9 +872,10 @@ static int inputs_finite(const NativeStep* native)
     return 1;
 }
 
-/* The elements of output value into slot: a float, an int, or a C-contiguous buffer of count
- * float64 (Real) or int64 (Integer) elements; a Real's elements finite. 0 for anything else:
- * the slave's front_write then writes the outputs, or finds what is wrong with them. */
+/* The elements of output value into slot: a float, an int, or a C-contiguous buffer of the
+ * variable's shape of float64 (Real) or int64 (Integer) elements; a Real's elements finite. 0
+ * for anything else: the slave's front_write then writes the outputs (numpy's broadcasting
+ * decides the shapes it takes), or finds what is wrong with them. */
 static int stage_value(const PythonAPI* py, void* value, const StepEntry* entry, uint64_t* slot)
 {
     void* type = ((PyObjectHead*)value)->type;
@@ -865,9 +893,10 @@ static int stage_value(const PythonAPI* py, void* value, const StepEntry* entry,
     if (py->GetBuffer(value, &view, BUFFER_C_CONTIGUOUS_FORMAT) != 0) return 0;
     const char* format = view.format != NULL ? view.format : "B";
     if (format[0] == '<' || format[0] == '=') ++format;
-    int ok = view.itemsize == 8 && view.len == entry->count * 8
+    int ok = view.itemsize == 8 && view.len == entry->count * 8 && view.ndim == entry->ndim
              && (entry->kind == STEP_REAL ? strcmp(format, "d") == 0
                                           : strcmp(format, "q") == 0 || strcmp(format, "l") == 0);
+    for (int d = 0; ok && d < view.ndim; ++d) ok = view.shape[d] == entry->shape[d];
     if (ok) memcpy(slot, view.buf, (size_t)view.len);
     for (int64_t j = 0; ok && entry->kind == STEP_REAL && j < entry->count; ++j) {
         double x;
@@ -913,8 +942,10 @@ static int report_messages(Front* front, const PythonAPI* py)
         void* status = message != NULL ? py->TupleItem(message, 0) : NULL;
         long level = status != NULL ? py->AsLong(status) : -1;
         fmi2Status kind = level >= fmi2OK && level <= fmi2Pending ? (fmi2Status)level : fmi2Error;
-        front_logger(front, front->name, kind, text_of(py, py->TupleItem(message, 1)),
-                     text_of(py, py->TupleItem(message, 2)));
+        const char* category = message != NULL ? text_of(py, py->TupleItem(message, 1)) : "";
+        const char* text = message != NULL ? text_of(py, py->TupleItem(message, 2)) : "";
+        py->Clear(); /* nothing pending while the host's logger runs */
+        front_logger(front, front->name, kind, category, text);
     }
     py->DecRef(messages);
     py->Clear();
@@ -957,20 +988,20 @@ static fmi2Status native_step(Front* front, fmi2Real t, fmi2Real h)
     } else {
         done = call_step(py, native->checked_step, NULL, grid_t, grid_h);
     }
-    fmi2Status status = fmi2OK;
-    if (done == NULL) {
-        char text[MESSAGE_SIZE], message[MESSAGE_SIZE + 64];
-        exception_text(py, text, sizeof(text));
-        snprintf(message, sizeof(message), "fmi2DoStep: the slave raised: %s", text);
-        front_logger(front, front->name, fmi2Fatal, "logStatusFatal", message);
-        status = fmi2Fatal;
-    }
+    char text[MESSAGE_SIZE], message[MESSAGE_SIZE + 64];
+    if (done == NULL) exception_text(py, text, sizeof(text)); /* fetched: none is pending */
     py->DecRef(done);
     if (py->ListSize(native->queue) > 0 && !report_messages(front, py)) {
         front_logger(front, front->name, fmi2Error, "logStatusError",
                      "fmi2DoStep: the slave's messages could not be read");
     }
     py->GILRelease(gil);
+    fmi2Status status = fmi2OK;
+    if (done == NULL) { /* after the messages the step logged before it raised, as PythonFMU */
+        snprintf(message, sizeof(message), "fmi2DoStep: the slave raised %s", text);
+        front_logger(front, front->name, fmi2Fatal, "logStatusFatal", message);
+        status = fmi2Fatal;
+    }
     front->stepped = fmi2True;
     front->last_time = t + h;
     return merged(front, status);

@@ -82,10 +82,18 @@ MEMORY_REAL, MEMORY_INTEGER, MEMORY_SETTABLE = 1, 2, 4
 #: the kind of the elements of an array of each dtype the table serves
 _MEMORY_KINDS = {np.dtype(np.float64): MEMORY_REAL, np.dtype(np.int64): MEMORY_INTEGER}
 
+#: the layout of the memory table and the step plan (the front's NATIVE_VERSION): an FMU whose
+#: front reads another layout leaves every call to PythonFMU
+NATIVE_VERSION = 1
 #: one entry of :meth:`BlockSlave.front_plan`: an input or output of the block's step
-STEP_ENTRY = np.dtype([("address", "<u8"), ("count", "<i8"), ("kind", "<i8")])
+STEP_ENTRY = np.dtype([("address", "<u8"), ("count", "<i8"), ("kind", "<i8"), ("ndim", "<i8"),
+                       ("shape", "<i8", (2,))])
 #: kinds of a step entry: an input (float64), a Real output (float64), an Integer one (int64)
 STEP_INPUT, STEP_REAL, STEP_INTEGER = 1, 2, 3
+#: what the front does in C in place of these: a slave class that makes any of them its own has
+#: no step plan (:meth:`BlockSlave.front_plan`)
+_STEP_METHODS = ("do_step", "checked_step", "_on_grid", "_block_inputs", "_write_outputs",
+                 "front_write")
 
 #: thread id -> the slave last constructed on that thread (see :func:`claim_native`)
 _CONSTRUCTED: dict[int, weakref.ref] = {}
@@ -499,17 +507,21 @@ class BlockSlave(Fmi2Slave):
         """What the front needs to make the step: one :data:`STEP_ENTRY` per block input
         (address of its first element, element count, :data:`STEP_INPUT`) and per output
         (:data:`STEP_REAL` or :data:`STEP_INTEGER`), and the outputs' names in that order;
-        None if an input is not float64 or an output not float64 or int64 (C-contiguous), or
-        if a subclass makes its own :meth:`do_step`: every step then goes through PythonFMU."""
-        if type(self).do_step is not BlockSlave.do_step:
+        None if an input is not float64 or an output not float64 or int64 (C-contiguous,
+        writeable, at most 2-D), or if a subclass makes its own step (one of
+        :data:`_STEP_METHODS`): every step then goes through PythonFMU."""
+        if any(getattr(type(self), name) is not getattr(BlockSlave, name)
+               for name in _STEP_METHODS):
             return None  # a step of its own: the front must call it
         entries = [(flat, STEP_INPUT) for _, _, flat, _ in self._step_inputs]
         entries += [(array, STEP_REAL if real else STEP_INTEGER)
                     for _, array, real in self._step_outputs]
         dtypes = {STEP_INPUT: np.float64, STEP_REAL: np.float64, STEP_INTEGER: np.int64}
-        if any(a.dtype != dtypes[kind] or not a.flags.c_contiguous for a, kind in entries):
+        if any(a.dtype != dtypes[kind] or not a.flags.c_contiguous or not a.flags.writeable
+               or a.ndim > 2 for a, kind in entries):
             return None
-        plan = np.array([(a.ctypes.data, a.size, kind) for a, kind in entries], dtype=STEP_ENTRY)
+        plan = np.array([(a.ctypes.data, a.size, kind, a.ndim, (a.shape + (0, 0))[:2])
+                         for a, kind in entries], dtype=STEP_ENTRY)
         return plan.tobytes(), tuple(name for name, _, _ in self._step_outputs)
 
     def _block_inputs(self, t: float) -> dict[str, Any]:
@@ -636,9 +648,12 @@ class BlockSlave(Fmi2Slave):
         if h0 is None:
             h0 = self.grid_step = h
         tol = 1e-6 * h0
-        if not (h0 > 0.0 and abs(h - h0) <= tol and isfinite(t)):
+        if not (h0 > 0.0 and abs(h - h0) <= tol):
             return t, h
-        on_grid = self.start_time + round((t - self.start_time) / h0) * h0
+        k = (t - self.start_time) / h0
+        if not isfinite(k):  # a time that is no number, or off any grid
+            return t, h
+        on_grid = self.start_time + round(k) * h0
         return (on_grid, h0) if abs(on_grid - t) <= tol else (t, h)
 
     def _known(self, call: str, vrs: list[int], kind: type) -> list[bool]:
@@ -754,18 +769,20 @@ class BlockSlave(Fmi2Slave):
         return structure
 
 
-def claim_native() -> tuple[bytes, BlockSlave | None]:
-    """What the slave last constructed on this thread offers the FMU's native front: its
-    :meth:`BlockSlave.memory_table`, and itself, for :meth:`BlockSlave.front_plan` and the
-    other ``front_*`` methods.
+def claim_native() -> tuple[int, bytes, BlockSlave | None]:
+    """What the slave last constructed on this thread offers the FMU's native front:
+    :data:`NATIVE_VERSION`, its :meth:`BlockSlave.memory_table`, and itself, for
+    :meth:`BlockSlave.front_plan` and the other ``front_*`` methods.
 
     The front calls it right after PythonFMU's ``fmi2Instantiate`` (or ``fmi2Reset``) returned,
     on the same thread, to learn where the new instance keeps its variables and how to step
     it, and once right before, to take away what an earlier slave of the thread left;
-    ``(b"", None)`` (every call then goes through PythonFMU) if there is none.
+    ``(NATIVE_VERSION, b"", None)`` (every call then goes through PythonFMU) if there is none.
     """
     slave = _CONSTRUCTED.pop(threading.get_ident(), lambda: None)()
-    return (b"", None) if slave is None else (slave.memory_table(), slave)
+    if slave is None:
+        return NATIVE_VERSION, b"", None
+    return NATIVE_VERSION, slave.memory_table(), slave
 
 
 def scenario_experiment(scenario: Any) -> DefaultExperiment:
