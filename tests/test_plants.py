@@ -7,10 +7,13 @@ import pickle
 import control
 import numpy as np
 import pytest
+from scipy.linalg import expm
 
 from pan_fmu.blocks import variables
 from pan_fmu.control.positioning import DPController, paper_reference
 from pan_fmu.control.scalar import ScalarController, SquareWave
+from pan_fmu.loop import simulate_loop
+from pan_fmu.plants import scalar as scalar_plants
 from pan_fmu.plants.faults import FaultEvent, FaultSchedule, scalar_faults, vessel_faults
 from pan_fmu.plants.scalar import ScalarObserver, ScalarPlant, zoh
 from pan_fmu.plants.vessel import (
@@ -277,3 +280,28 @@ def test_blocks_pickle_mid_run_and_continue_identically():
     b = copy.step(0.2785, 0.2785, np.ones(6))
     assert variables(a) == variables(b)
     assert list(variables(ScalarPlant(x0=2.0).outputs)) == ["x", "w[1]", "w[2]", "w[3]"]
+
+
+def _exponential_hold(A: float, B: np.ndarray, h: float) -> tuple[float, np.ndarray]:
+    """The hold as the exponential of the augmented matrix by SciPy's expm, as c2d takes it."""
+    B = np.reshape(np.asarray(B, dtype=float), -1)
+    augmented = np.zeros((B.size + 1, B.size + 1))
+    augmented[0, 0], augmented[0, 1:] = A, B
+    exponential = expm(augmented * h)
+    return float(exponential[0, 0]), exponential[0, 1:].copy()
+
+
+@pytest.mark.parametrize(("allocator", "tol"), [("pan", 1e-13), ("qp", 1e-8)])
+def test_the_closed_form_hold_moves_the_scalar_loop_in_its_last_bits(monkeypatch, allocator,
+                                                                     tol):
+    """Every recorded signal of the scalar scenario's loop, with the hold in closed form and
+    with it by expm: the same to tol of the signal's largest magnitude (the QP baseline's DAQP
+    solve amplifies the last bits to about 1e-9)."""
+    closed = simulate_loop("scalar", allocator)
+    monkeypatch.setattr(scalar_plants, "zoh", _exponential_hold)
+    exponential = simulate_loop("scalar", allocator)
+    assert closed.dtype.names == exponential.dtype.names
+    for name in closed.dtype.names:
+        scale = max(1.0, float(np.max(np.abs(exponential[name]))))
+        np.testing.assert_allclose(closed[name], exponential[name], rtol=0, atol=tol * scale,
+                                   err_msg=name)

@@ -481,7 +481,7 @@ class BlockSlave(Fmi2Slave):
     # step run in C: it puts (t, h) on the grid as _on_grid does, and checks that every input
     # element is finite; then front_step steps the block on plain copies of the inputs, and
     # the front checks the outputs and writes them in place when every element is finite and
-    # each is a float, an int or a float64 / int64 array of the variable's size. Anything else
+    # each is a float, an int or a float64 / int64 array of the variable's shape. Anything else
     # goes the Python way: an input with a NaN or Inf to checked_step, an output to
     # front_write.
 
