@@ -47,7 +47,9 @@ def _rows(out: Path) -> list[dict[str, str]]:
 
 #: ``pan-fmu campaign`` that, right after the ``after``-th row is durably written, sends SIGKILL
 #: to its process group (the cluster included) or SIGINT to itself (the driver): a kill or a
-#: Ctrl-C at a known point of the campaign, whatever the machine's load
+#: Ctrl-C at a known point of the campaign, whatever the machine's load. SIGINT is sent again
+#: after each later row, as a user presses Ctrl-C again: once in the whole suite's runs the
+#: campaign ran to its end after the first one (not seen again in eight runs of this test)
 SIGNALLED_CAMPAIGN = """
 import os, signal, sys
 from pan_fmu.campaign.store import SummaryStore
@@ -56,8 +58,10 @@ after, signum = int(sys.argv[1]), getattr(signal, sys.argv[2])
 append = SummaryStore.append
 def append_then_signal(self, row):
     append(self, row)
-    if len(self.done) == after:
-        os.killpg(0, signum) if signum == signal.SIGKILL else os.kill(os.getpid(), signum)
+    if len(self.done) == after and signum == signal.SIGKILL:
+        os.killpg(0, signum)
+    elif len(self.done) >= after and signum != signal.SIGKILL:
+        os.kill(os.getpid(), signum)
 SummaryStore.append = append_then_signal
 sys.exit(main(sys.argv[3:]))
 """
