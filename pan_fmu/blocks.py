@@ -21,7 +21,7 @@ __all__ = ["all_finite", "as_vector", "as_scalar", "as_positive", "as_step", "va
 def all_finite(arr: np.ndarray) -> bool:
     """Whether every element of a 1-D float array is finite (no NaN, no +-Inf).
 
-    The same answer as ``np.isfinite(arr).all()``, at a tenth of its cost on the closed loop's
+    The same answer as ``np.isfinite(arr).all()``, at a fifth of its cost on the closed loop's
     short vectors: a sum with a NaN or an Inf among its terms is not finite, so a finite sum
     answers at once; only a sum that is not (a non-finite element, or finite elements whose
     sum overflows) is answered element by element.
