@@ -294,7 +294,6 @@ typedef struct PythonAPI {
     void* (*ListItem)(void*, ssize_t);
     long (*AsLong)(void*);
     void* (*Float)(double);
-    int (*IsTrue)(void*);
     void (*IncRef)(void*);
     void (*Clear)(void);
     void* (*Occurred)(void);
@@ -339,7 +338,6 @@ static int python_api(void* library, PythonAPI* api)
     RESOLVE(ListItem, "PyList_GetItem");
     RESOLVE(AsLong, "PyLong_AsLong");
     RESOLVE(Float, "PyFloat_FromDouble");
-    RESOLVE(IsTrue, "PyObject_IsTrue");
     RESOLVE(IncRef, "Py_IncRef");
     RESOLVE(Clear, "PyErr_Clear");
     RESOLVE(Occurred, "PyErr_Occurred");
