@@ -43,7 +43,7 @@
  *    outputs, checks in C that every output element is finite and writes them in place. What
  *    is not the common case goes to the slave's Python: an input with a NaN or Inf (the
  *    slave's checked step), an output that is not finite or not a float, an int or a float64
- *    / int64 array of the variable's size (front_write). The messages the step logged reach
+ *    / int64 array of the variable's shape (front_write). The messages the step logged reach
  *    the host with their statuses, as through PythonFMU (see native_step()).
  */
 
