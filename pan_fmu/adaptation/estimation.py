@@ -1,18 +1,28 @@
-"""On-line estimation of actuator effectiveness: RLS of w, and the null-space excitation.
+"""On-line estimation of actuator effectiveness: the settings, the paper's RLS of w, and the
+null-space excitation.
 
 The paper (section 4) identifies the effectiveness W = diag(w) of (6) by recursive least squares.
 The measurement is the generalised force achieved over the last step, y = B diag(u) w (+ noise),
 recovered from the plant's measurements by an observer with the nominal model. So the regression
-is linear in w with the n x m regressor Phi = B diag(u):
+is linear in w with the n x m regressor Phi = B diag(u).
+
+:class:`RLSSettings` names the estimator and holds its tuning. The default estimator,
+``"stabilised"`` (:mod:`pan_fmu.adaptation.stabilised`), is built to need no tuning on any
+vehicle. :class:`EffectivenessRLS` is the paper's RLS as our scenarios of the paper run it
+(``estimator = "paper"``):
 
     S = lambda I + Phi P Phi^T,   K = P Phi^T S^-1
     w <- Pi_[0,1](w + K (y - Phi w)),   P <- (P - K Phi P) / lambda
 
-with forgetting lambda, the eigenvalues of P clipped to ``[p_min, p_max]`` (no covariance wind-up
-when u carries no information; never a frozen estimator), the projection Pi onto [0, 1], and a
-covariance reset to ``p0`` when the prediction error stays above ``jump_threshold`` for
-``jump_steps`` updates (a fault is a jump of w),
-the test being relative to ||y|| plus a floor at the noise level.
+with forgetting lambda per call, the eigenvalues of P clipped to ``[p_min, p_max]`` (no
+covariance wind-up when u carries no information; never a frozen estimator), the projection Pi
+onto [0, 1] element by element, and a covariance reset to ``p0`` when the prediction error
+stays above ``jump_threshold`` for ``jump_steps`` updates (a fault is a jump of w), the test
+being relative to ||y|| plus a floor at the noise level. Its two weak points on other vehicles
+are what the stabilised estimator removes: lambda per call makes the memory depend on the step,
+and the projection element by element is not a projection in the metric P^-1 of the update, so
+with a P far from diagonal an estimate at a bound (w = 1, a healthy actuator) can amplify its
+rounding errors from one call to the next (seen on an X-octocopter: from 1e-17 to 1 in 4 s).
 
 Actuators with equal columns of B diag(u) (the scalar plant's three, the vessel's twins 1-2 and
 3-4, driven alike by the allocator) cannot be told apart from y. :class:`NullSpaceExcitation`
@@ -23,6 +33,8 @@ paper's "increasing the persistent excitation (PE) degree of signals" (Figures 1
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,46 +45,76 @@ from pan_fmu.plants.faults import check_effectiveness
 from pan_fmu.plants.vessel import rotation
 
 __all__ = ["ESTIMATORS", "BIAS_FRAMES", "RLSSettings", "EffectivenessRLS",
-           "NullSpaceExcitation", "max_step_in_box"]
+           "NullSpaceExcitation", "channel_scale", "max_step_in_box"]
 
-#: the estimators :class:`RLSSettings` can select: the paper's RLS of w (and d), and the same
+#: the estimators :class:`RLSSettings` can select: the default, RLS of w with forgetting over a
+#: time span and stabilised covariance (:class:`pan_fmu.adaptation.stabilised.StabilisedRLS`);
+#: the paper's RLS of w (and d), forgetting per call (:class:`EffectivenessRLS`); and the paper's
 #: RLS that also identifies stuck actuators (:class:`pan_fmu.adaptation.stuck.StuckActuatorRLS`)
-ESTIMATORS = ("paper", "stuck")
+ESTIMATORS = ("stabilised", "paper", "stuck")
 #: the frames :class:`RLSSettings` can model the bias d in: the paper's, d a force in the frame
 #: of y (body-fixed on the vessel); or d = R(psi)^T d_e, d_e fixed in the earth frame
 BIAS_FRAMES = ("body", "earth")
+#: the settings only the stabilised estimator reads, and those only the paper's RLS (and the
+#: stuck estimator built on it) reads; the others are read by every estimator
+STABILISED_ONLY = ("memory", "p_limit", "jump_sigma")
+PAPER_ONLY = ("forgetting", "p0", "p_min", "p_max", "jump_threshold", "jump_floor", "bias_drift")
 
 
 @dataclass(frozen=True)
 class RLSSettings:
-    """Tuning of :class:`EffectivenessRLS`.
+    """Which estimator of the effectiveness w, and its tuning.
+
+    ``estimator`` names the algorithm; each reads its own settings, and a setting of another
+    estimator must keep its default (a :class:`ValueError` names it otherwise, since it would
+    have no effect). The defaults are the product's: they need no tuning on a new vehicle
+    (docs/estimation.md). ``RLSSettings(estimator="paper")`` is the paper's RLS with the
+    settings of the scalar scenario of section 4.1.
 
     Parameters
     ----------
+    estimator : str
+        One of :data:`ESTIMATORS`. ``"stabilised"`` (the default,
+        :class:`pan_fmu.adaptation.stabilised.StabilisedRLS`): forgetting over ``memory``
+        seconds whatever the step, a covariance that stays within ``p_limit`` by construction,
+        an error that cannot grow with exact data, and a covariance reset when the prediction
+        error stands out of its own noise. ``"paper"`` (:class:`EffectivenessRLS`): the
+        paper's RLS, forgetting per call, eigenvalues of P clipped, a reset on a relative jump.
+        ``"stuck"`` (:class:`pan_fmu.adaptation.stuck.StuckActuatorRLS`): the paper's RLS that
+        also identifies an actuator stuck at an unknown position.
+    memory : float
+        Stabilised: the time constant (s) of the forgetting, lambda = exp(-h / memory) for a
+        step of h seconds. Data older than a few memories are forgotten.
+    p_limit : float
+        Stabilised: the largest covariance, P <= p_limit I (in units of w squared). P starts
+        there, returns there after a reset, and tends there along a direction the commands stop
+        exciting; a large value lets new data move the estimate at once.
+    jump_sigma : float
+        Stabilised: a prediction error counts towards a jump by how far it stands out of the
+        error's recent RMS, up to ``jump_sigma`` times it (> 1.5); ``jump_steps`` errors that
+        far out in a row, or more errors less far out (a cumulative sum), reset P.
     forgetting : float
-        lambda in (0, 1].
+        Paper, stuck: lambda in (0, 1], applied at every call.
     p0 : float
-        Initial (and reset) covariance, p0 I.
+        Paper, stuck: initial (and reset) covariance, p0 I.
     p_min, p_max : float
-        Bounds on the eigenvalues of P, 0 <= p_min <= p0 <= p_max.
+        Paper, stuck: bounds on the eigenvalues of P, 0 <= p_min <= p0 <= p_max.
     jump_threshold : float
-        Relative part of the jump test: a step counts as a jump when the prediction error
-        satisfies ||y - Phi w|| > jump_threshold ||y|| + jump_floor.
+        Paper, stuck: relative part of the jump test: a step counts as a jump when the
+        prediction error satisfies ||y - Phi w|| > jump_threshold ||y|| + jump_floor.
     jump_floor : float
-        Absolute part of the jump test (units of y): the measurement noise level.
+        Paper, stuck: absolute part of the jump test (units of y): the measurement noise level.
     jump_steps : int
         Consecutive jump steps that trigger a covariance reset (0 disables the reset).
     min_regressor : float
-        Updates with ||Phi||_F below this carry no information and are skipped.
+        Updates with ||B diag(u)||_F below this (units of y) carry no information and are
+        skipped.
     estimate_bias : bool
         Also estimate a slowly varying force d in y = B diag(u) w + d (the vessel's current).
     bias_drift : float
-        Random-walk variance added to the d block of P at each update (scaled units), so d
-        tracks a drifting force faster than w moves.
-    estimator : str
-        Which estimator the adaptive allocator runs, one of :data:`ESTIMATORS`: ``"paper"``
-        (this class, the paper's model) or ``"stuck"`` (it also identifies an actuator stuck
-        at an unknown position, :class:`pan_fmu.adaptation.stuck.StuckActuatorRLS`).
+        Paper: random-walk variance added to the d block of P at each update (scaled units), so
+        d tracks a drifting force faster than w moves. (The stabilised estimator forgets d over
+        ``memory`` as it forgets w.)
     bias_frame : str
         Where the bias d is a random walk, one of :data:`BIAS_FRAMES`: ``"body"`` (the paper's
         model: d is a force in the frame of y, the regressor's bias block is I) or ``"earth"``
@@ -80,8 +122,21 @@ class RLSSettings:
         regressor's bias block is R(psi)^T of (54), and every update needs the heading psi).
         ``"earth"`` needs a planar vehicle, y = (surge, sway, yaw), and a bias
         (``estimate_bias``, or the ``"stuck"`` estimator, which always has one).
+
+    Examples
+    --------
+    >>> RLSSettings().estimator, RLSSettings().memory
+    ('stabilised', 5.0)
+    >>> RLSSettings(forgetting=0.99)
+    Traceback (most recent call last):
+    ...
+    ValueError: forgetting is a setting of the paper and stuck estimators, not of the stabilised one (it forgets over memory, in seconds); give estimator = "paper" with it, or leave it out
     """
 
+    estimator: str = "stabilised"
+    memory: float = 5.0
+    p_limit: float = 1e4
+    jump_sigma: float = 4.0
     forgetting: float = 0.98
     p0: float = 1.0
     p_min: float = 1e-4
@@ -92,10 +147,12 @@ class RLSSettings:
     min_regressor: float = 1e-9
     estimate_bias: bool = False
     bias_drift: float = 0.0
-    estimator: str = "paper"
     bias_frame: str = "body"
 
     def __post_init__(self):
+        if self.estimator not in ESTIMATORS:
+            raise ValueError(f"estimator must be one of {', '.join(ESTIMATORS)}, got "
+                             f"{self.estimator!r}")
         if not 0.0 < self.forgetting <= 1.0:
             raise ValueError(f"forgetting must be in (0, 1], got {self.forgetting!r}")
         as_positive("p0", self.p0)
@@ -105,6 +162,12 @@ class RLSSettings:
                 f"p_min, p0, p_max must satisfy 0 <= p_min <= p0 <= p_max, got "
                 f"{self.p_min!r}, {self.p0!r}, {self.p_max!r}"
             )
+        as_positive("memory", self.memory)
+        if not math.isfinite(self.memory):
+            raise ValueError(f"memory must be finite, got {self.memory!r}")
+        as_positive("p_limit", self.p_limit)
+        if not 1.5 < self.jump_sigma < math.inf:
+            raise ValueError(f"jump_sigma must be > 1.5 and finite, got {self.jump_sigma!r}")
         as_positive("jump_threshold", self.jump_threshold)
         if not self.jump_floor >= 0.0:
             raise ValueError(f"jump_floor must be >= 0, got {self.jump_floor!r}")
@@ -114,12 +177,29 @@ class RLSSettings:
             raise ValueError(f"bias_drift must be >= 0, got {self.bias_drift!r}")
         if not self.min_regressor >= 0.0:
             raise ValueError(f"min_regressor must be >= 0, got {self.min_regressor!r}")
-        if self.estimator not in ESTIMATORS:
-            raise ValueError(f"estimator must be one of {', '.join(ESTIMATORS)}, got "
-                             f"{self.estimator!r}")
         if self.bias_frame not in BIAS_FRAMES:
             raise ValueError(f"bias_frame must be one of {', '.join(BIAS_FRAMES)}, got "
                              f"{self.bias_frame!r}")
+        self._check_foreign()
+
+    def _check_foreign(self) -> None:
+        """A setting the chosen estimator does not read must keep its default."""
+        stabilised = self.estimator == "stabilised"
+        foreign = PAPER_ONLY if stabilised else STABILISED_ONLY
+        for name in foreign:
+            if getattr(self, name) != _DEFAULTS[name]:
+                if stabilised:
+                    raise ValueError(
+                        f"{name} is a setting of the paper and stuck estimators, not of the "
+                        f"stabilised one (it forgets over memory, in seconds); give estimator = "
+                        f'"paper" with it, or leave it out')
+                raise ValueError(
+                    f"{name} is a setting of the stabilised estimator, not of the "
+                    f"{self.estimator} one; leave it out, or choose estimator = \"stabilised\"")
+
+
+#: every setting's default
+_DEFAULTS = {f.name: f.default for f in dataclasses.fields(RLSSettings)}
 
 
 class EffectivenessRLS:
@@ -146,7 +226,7 @@ class EffectivenessRLS:
 
     Examples
     --------
-    >>> rls = EffectivenessRLS([[1.0, 1.0]], RLSSettings(forgetting=1.0, p0=100.0))
+    >>> rls = EffectivenessRLS([[1.0, 1.0]], RLSSettings("paper", forgetting=1.0, p0=100.0))
     >>> for u in ([1.0, 0.0], [0.0, 1.0], [1.0, 1.0]):
     ...     w_hat = rls.update(u, [1.0 * u[0] + 0.5 * u[1]])
     >>> np.round(w_hat, 2)
@@ -161,7 +241,7 @@ class EffectivenessRLS:
         self.n, self.m = B.shape
         self.scale = float(np.max(np.abs(B)))
         self._Bs = B / self.scale
-        self.settings = RLSSettings() if settings is None else settings
+        self.settings = RLSSettings("paper") if settings is None else settings
         w = np.ones(self.m) if w0 is None else check_effectiveness("w0", w0, self.m)
         self.size = self.m + (self.n if self.settings.estimate_bias else 0)
         self.earth = self.settings.bias_frame == "earth"
@@ -290,6 +370,25 @@ def rls_step(theta, P, phi0, Bs, u, y, scale, forgetting, forgetting_I, drift, p
     values, vectors = eigh(0.5 * (P + P.T))
     P = matmul(vectors * np.minimum(np.maximum(values, p_min), p_max), vectors.T)
     return theta, P, jump_count, reset
+
+
+def channel_scale(B, umin, umax) -> np.ndarray:
+    """The largest force each channel of y can carry: ``c_i = sum_j |B_ij| max(|umin_j|,
+    |umax_j|)`` (n,), the row's reach at full effectiveness.
+
+    Divided by it, every channel of y and every row of B diag(u) is of order 1 at full command
+    whatever its unit (N against N.m, arms of 0.1 or 30 m): no channel dominates an estimate
+    because of its unit. A row of B that is all zero gets 1.
+
+    Examples
+    --------
+    >>> channel_scale([[1.0, 1.0], [0.5, -0.5]], [0.0, 0.0], [1.0, 2.0]).tolist()
+    [3.0, 1.5]
+    """
+    B = np.asarray(B, dtype=float)
+    reach = np.maximum(np.abs(np.asarray(umin, dtype=float)), np.abs(np.asarray(umax, dtype=float)))
+    scale = np.abs(B) @ np.broadcast_to(reach, (B.shape[1],))
+    return np.where(scale > 0.0, scale, 1.0)
 
 
 @jit
