@@ -115,9 +115,11 @@ class ScalarScenario(_Scenario):
     reference_amplitude: float = 2.0
     reference_period: float = 70.0
     adaptive: bool = True
-    #: *assumption* (ours): RLS tuning; y is exact here, so fast forgetting is safe
+    #: *assumption* (ours): the paper's RLS and its tuning; y is exact here, so fast forgetting
+    #: is safe
     rls: RLSSettings = field(
-        default_factory=lambda: RLSSettings(forgetting=0.98, p0=1.0, jump_threshold=0.1)
+        default_factory=lambda: RLSSettings("paper", forgetting=0.98, p0=1.0,
+                                            jump_threshold=0.1)
     )
     #: *assumption* (ours): excitation 5% of the half-range (0.25), fundamental period 2 s
     excitation: float = 0.05
@@ -206,12 +208,13 @@ class VesselScenario(_Scenario):
     #: check of the scenario (no current, the true W given to PAN)
     substeps: int = 1
     adaptive: bool = True
-    #: *assumption* (ours): RLS tuning. The observer's y carries the current k_b J^T b, as large
-    #: as the thrust: the RLS also estimates it as a drifting bias (``estimate_bias``,
-    #: ``bias_drift``); the eigenvalues of P stay in [1e-3, 10] (no wind-up along the directions
-    #: the slow demand cannot tell from the bias)
+    #: *assumption* (ours): the paper's RLS and its tuning. The observer's y carries the current
+    #: k_b J^T b, as large as the thrust: the RLS also estimates it as a drifting bias
+    #: (``estimate_bias``, ``bias_drift``); the eigenvalues of P stay in [1e-3, 10] (no wind-up
+    #: along the directions the slow demand cannot tell from the bias)
     rls: RLSSettings = field(
         default_factory=lambda: RLSSettings(
+            estimator="paper",
             forgetting=0.99,
             p0=10.0,
             p_min=1e-3,

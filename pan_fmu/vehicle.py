@@ -27,7 +27,7 @@ one; every mistake is a :class:`VehicleError` (a ValueError) naming the key::
     excitation = 0.05
 
     [rls]                                # optional: pan_fmu.adaptation.estimation.RLSSettings
-    forgetting = 0.98
+    memory = 5.0                         # the defaults need no tuning (docs/estimation.md)
 
     [experiment]                         # optional: the FMU's default experiment
     stop_time = 10.0
@@ -60,7 +60,7 @@ from typing import Any
 
 import numpy as np
 
-from pan_fmu.adaptation.adaptive import AdaptiveAllocator
+from pan_fmu.adaptation.adaptive import AdaptiveAllocator, check_delay
 from pan_fmu.adaptation.estimation import RLSSettings
 from pan_fmu.allocation import ALLOCATORS
 from pan_fmu.units import unit_definition
@@ -97,7 +97,8 @@ KEYS: dict[str, dict[str, str]] = {
         "adaptive": "estimate the effectiveness w by RLS",
         "excitation": "null-space excitation amplitude, fraction of the half-range (0: off)",
         "excitation_period": "fundamental period of the excitation (s)",
-        "measurement_delay": "outputs between a command and its y: 1 Gauss-Seidel, 3 Jacobi",
+        "measurement_delay": 'outputs between a command and its y: "auto" (found from the '
+                             "data, the default) or an integer",
         "w0": "initial effectiveness estimate (one number or m, in [0, 1])",
     },
     "rls": {f.name: f"RLSSettings.{f.name}" for f in dataclasses.fields(RLSSettings)},
@@ -174,7 +175,7 @@ class Vehicle:
     adaptive: bool = True
     excitation: float = 0.0
     excitation_period: float = 2.0
-    measurement_delay: int = 1
+    measurement_delay: int | str = "auto"
     w0: np.ndarray = field(default_factory=lambda: np.ones(0))
     rls: RLSSettings = field(default_factory=RLSSettings)
     experiment: Experiment | None = None
@@ -298,9 +299,10 @@ def _parse(data: dict[str, Any]) -> Vehicle:
     if method not in ALLOCATORS:
         raise VehicleError(f"allocator.method: must be one of {sorted(ALLOCATORS)}, got "
                            f"{method!r}")
-    delay = _integer(allocator, "measurement_delay", 1, "allocator.")
-    if delay < 1:
-        raise VehicleError(f"allocator.measurement_delay: must be >= 1, got {delay}")
+    try:
+        delay = check_delay(allocator.get("measurement_delay", "auto"), "")
+    except ValueError as exc:
+        raise VehicleError(f"allocator.measurement_delay: {str(exc).strip()}") from None
     excitation = _number(allocator, "excitation", 0.0, "allocator.")
     if excitation < 0.0:
         raise VehicleError(f"allocator.excitation: must be >= 0, got {excitation:g}")
@@ -399,13 +401,6 @@ def _number(table, key, default, prefix="") -> float:
     if not math.isfinite(value):
         raise VehicleError(f"{prefix}{key}: must be finite, got {value!r}")
     return float(value)
-
-
-def _integer(table, key, default, prefix="") -> int:
-    value = table.get(key, default)
-    if not isinstance(value, int) or isinstance(value, bool):
-        raise VehicleError(f"{prefix}{key}: must be an integer, got {value!r}")
-    return value
 
 
 def _boolean(table, key, default, prefix="") -> bool:

@@ -29,7 +29,7 @@ from pan_fmu.vehicle import VehicleError, parse_vehicle
 
 ROOT = Path(__file__).resolve().parents[1]
 BUILD = Path(os.environ.get("PAN_FMU_BUILD", ROOT / "build"))
-EARTH = RLSSettings(forgetting=0.99, p0=10.0, p_min=1e-3, p_max=10.0, estimate_bias=True,
+EARTH = RLSSettings("paper", forgetting=0.99, p0=10.0, p_min=1e-3, p_max=10.0, estimate_bias=True,
                     bias_drift=0.5, bias_frame="earth")
 
 

@@ -88,7 +88,7 @@ def test_the_rls_kernel_is_the_update_its_docstring_writes(bias):
     oracle inverts S where the kernel solves, and multiplies in another order)."""
     rng = np.random.default_rng(5)
     B = rng.normal(size=(3, 6))
-    settings = RLSSettings(estimate_bias=bias, bias_drift=0.5 if bias else 0.0, p_max=50.0)
+    settings = RLSSettings("paper", estimate_bias=bias, bias_drift=0.5 if bias else 0.0, p_max=50.0)
     fast, oracle = EffectivenessRLS(B, settings), EffectivenessRLS(B, settings)
     w, d = np.ones(6), np.array([0.3, -0.2, 0.1]) if bias else np.zeros(3)
     for k in range(300):

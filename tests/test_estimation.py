@@ -32,13 +32,13 @@ def _feed(rls, w_true, steps, rng, bias=None, noise=0.0):
 @given(st.lists(st.floats(0.0, 1.0), min_size=6, max_size=6), st.integers(0, 2**31))
 @settings(max_examples=25, deadline=None)
 def test_rls_identifies_w_from_exciting_inputs(w_true, seed):
-    rls = EffectivenessRLS(B_VESSEL, RLSSettings(forgetting=0.98, p0=10.0, p_max=10.0))
+    rls = EffectivenessRLS(B_VESSEL, RLSSettings("paper", forgetting=0.98, p0=10.0, p_max=10.0))
     w = _feed(rls, np.array(w_true), 200, np.random.default_rng(seed))
     assert w == pytest.approx(w_true, abs=1e-3)
 
 
 def test_rls_estimates_a_constant_bias_with_w():
-    rls = EffectivenessRLS(B_VESSEL, RLSSettings(p0=10.0, p_max=10.0, estimate_bias=True))
+    rls = EffectivenessRLS(B_VESSEL, RLSSettings("paper", p0=10.0, p_max=10.0, estimate_bias=True))
     w_true, bias = np.array([1.0, 0.0, 0.5, 1.0, 0.8, 1.0]), np.array([3e-3, -2e-3, 1e-3])
     w = _feed(rls, w_true, 400, np.random.default_rng(2), bias=bias)
     assert w == pytest.approx(w_true, abs=1e-5)
@@ -46,7 +46,7 @@ def test_rls_estimates_a_constant_bias_with_w():
 
 
 def test_rls_projects_onto_the_unit_box():
-    rls = EffectivenessRLS(B_SCALAR, RLSSettings(p0=100.0, p_max=100.0))
+    rls = EffectivenessRLS(B_SCALAR, RLSSettings("paper", p0=100.0, p_max=100.0))
     rng = np.random.default_rng(3)
     for _ in range(50):
         u = rng.uniform(-5, 5, 3)
@@ -56,7 +56,7 @@ def test_rls_projects_onto_the_unit_box():
 
 def test_rls_covariance_stays_bounded_without_excitation():
     """Constant u excites one direction only; with forgetting P would blow up: it is clipped."""
-    cfg = RLSSettings(forgetting=0.9, p0=1.0, p_min=1e-3, p_max=50.0)
+    cfg = RLSSettings("paper", forgetting=0.9, p0=1.0, p_min=1e-3, p_max=50.0)
     rls = EffectivenessRLS(B_SCALAR, cfg)
     for _ in range(500):
         rls.update([1.0, 1.0, 1.0], [3.0])
@@ -66,7 +66,7 @@ def test_rls_covariance_stays_bounded_without_excitation():
 
 
 def test_rls_resets_covariance_on_a_jump_and_tracks_it():
-    cfg = RLSSettings(forgetting=1.0, p0=10.0, p_min=0.0, p_max=10.0, jump_steps=3)
+    cfg = RLSSettings("paper", forgetting=1.0, p0=10.0, p_min=0.0, p_max=10.0, jump_steps=3)
     rls = EffectivenessRLS(B_VESSEL, cfg)
     rng = np.random.default_rng(4)
     _feed(rls, np.ones(6), 300, rng)
@@ -83,7 +83,8 @@ def test_without_reset_and_forgetting_a_fault_is_learnt_slowly():
     healthy past keep w_hat away from the truth."""
 
     def error_after_fault(jump_steps):
-        cfg = RLSSettings(forgetting=1.0, p0=10.0, p_min=0.0, p_max=10.0, jump_steps=jump_steps)
+        cfg = RLSSettings("paper", forgetting=1.0, p0=10.0, p_min=0.0, p_max=10.0,
+                          jump_steps=jump_steps)
         rls = EffectivenessRLS(B_VESSEL, cfg)
         rng = np.random.default_rng(5)
         _feed(rls, np.ones(6), 300, rng)
@@ -165,7 +166,7 @@ def test_adaptive_allocator_pairs_y_with_the_delayed_command():
     for delay in (1, 3):
         alloc = AdaptiveAllocator(
             B_SCALAR, -5.0, 5.0, method="pinv", excitation=0.2, measurement_delay=delay,
-            rls=RLSSettings(forgetting=0.95, p0=1.0),
+            rls=RLSSettings("paper", forgetting=0.95, p0=1.0),
         )
         outputs = [np.zeros(3)] * delay
         for k in range(400):

@@ -158,12 +158,13 @@ def test_the_fused_adaptive_step_is_the_parts_step_bit_for_bit(case):
     if case == "scalar":
         B, umin, umax = np.full((1, 3), 0.5), -5.0, 5.0
         settings = {"excitation": 0.2,
-                    "rls": RLSSettings(p0=100.0, p_max=100.0, estimate_bias=True)}
+                    "rls": RLSSettings("paper", p0=100.0, p_max=100.0, estimate_bias=True)}
     else:
         B, umin, umax = scenario.B_matrix, scenario.umin, scenario.umax
         settings = {"excitation": 0.1, "excitation_period": 5.57,
-                    "rls": RLSSettings(forgetting=0.99, p0=10.0, p_min=1e-3, p_max=10.0,
-                                       jump_threshold=0.3, estimate_bias=True, bias_drift=0.5)}
+                    "rls": RLSSettings("paper", forgetting=0.99, p0=10.0, p_min=1e-3,
+                                       p_max=10.0, jump_threshold=0.3, estimate_bias=True,
+                                       bias_drift=0.5)}
     if case == "vessel-stalls":
         settings["max_steps"] = 1  # PAN stops after one step: the exact LP finishes
     fused, parts = _twins(B, umin, umax, **settings)
@@ -179,12 +180,13 @@ def test_the_fused_adaptive_step_is_the_parts_step_bit_for_bit(case):
 
 
 def test_the_fused_step_covers_pan_with_the_papers_estimator_only():
-    B, lo, hi = np.ones((1, 3)), -1.0, 1.0
-    assert AdaptiveAllocator(B, lo, hi).fused
-    assert not AdaptiveAllocator(B, lo, hi, adaptive=False).fused
-    assert not AdaptiveAllocator(B, lo, hi, method="qp").fused
-    assert not AdaptiveAllocator(B, lo, hi, rate_max=1.0, dt=0.1).fused
+    B, lo, hi, paper = np.ones((1, 3)), -1.0, 1.0, RLSSettings("paper")
+    assert AdaptiveAllocator(B, lo, hi, rls=paper).fused
+    assert not AdaptiveAllocator(B, lo, hi).fused  # the stabilised estimator
+    assert not AdaptiveAllocator(B, lo, hi, rls=paper, adaptive=False).fused
+    assert not AdaptiveAllocator(B, lo, hi, rls=paper, method="qp").fused
+    assert not AdaptiveAllocator(B, lo, hi, rls=paper, rate_max=1.0, dt=0.1).fused
     assert not AdaptiveAllocator(B, lo, hi, rls=RLSSettings(estimator="stuck")).fused
     vessel = VesselScenario()
-    earth = RLSSettings(estimate_bias=True, bias_frame="earth")
+    earth = RLSSettings("paper", estimate_bias=True, bias_frame="earth")
     assert not AdaptiveAllocator(vessel.B_matrix, vessel.umin, vessel.umax, rls=earth).fused

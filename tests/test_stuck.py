@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from pan_fmu.adaptation.estimation import EffectivenessRLS, RLSSettings
+from pan_fmu.adaptation.stabilised import StabilisedRLS
 from pan_fmu.adaptation.stuck import RESPONSE_STEPS, StuckActuatorRLS, make_estimator
 from pan_fmu.campaign.config import default_config
 from pan_fmu.campaign.report import reproduce_command
@@ -85,7 +86,7 @@ def test_the_papers_estimator_is_unchanged_when_selected_bit_for_bit():
 
 
 def test_a_toy_plant_with_a_stuck_actuator():
-    rls = StuckActuatorRLS([[1.0, 1.0, 1.0]], RLSSettings(forgetting=0.98, bias_drift=1.0),
+    rls = StuckActuatorRLS([[1.0, 1.0, 1.0]], RLSSettings("stuck", forgetting=0.98, bias_drift=1.0),
                            bounds=(-5.0, 5.0), lookback=5)
     rng = np.random.default_rng(3)
     for k in range(300):
@@ -101,11 +102,13 @@ def test_a_toy_plant_with_a_stuck_actuator():
 
 
 def test_the_estimator_is_chosen_and_validated_by_name():
-    assert type(make_estimator([[1.0, 1.0]])) is EffectivenessRLS
+    assert type(make_estimator([[1.0, 1.0]])) is StabilisedRLS
+    assert type(make_estimator([[1.0, 1.0]], RLSSettings(estimator="paper"))) is EffectivenessRLS
     assert type(make_estimator([[1.0, 1.0]], RLSSettings(estimator="stuck"))) is StuckActuatorRLS
-    with pytest.raises(ValueError, match="estimator must be one of paper, stuck, got 'kalman'"):
+    with pytest.raises(ValueError, match="estimator must be one of stabilised, paper, stuck, got "
+                                         "'kalman'"):
         RLSSettings(estimator="kalman")
-    with pytest.raises(ValueError, match="rls_estimator must be one of paper, stuck"):
+    with pytest.raises(ValueError, match="rls_estimator must be one of stabilised, paper, stuck"):
         rls_settings({"estimator": "kalman"}, "rls_")
     with pytest.raises(ValueError, match="rls_estimator must be a string, got 3"):
         rls_settings({"estimator": 3}, "rls_")
@@ -169,7 +172,7 @@ def test_the_benchmark_prints_the_tables_per_estimator():
 #: a plant of four thrusters with distinct columns, the RLS tuned as the vessel's (covariance
 #: bounded by 10, a drifting bias), the commands a slow demand plus an excitation of 0.1
 TOY_B = np.array([[1.0, 0.0, 0.7, -0.7], [0.0, 1.0, 0.7, 0.7], [0.3, -0.3, 0.2, -0.2]])
-TOY_RLS = RLSSettings(forgetting=0.99, p0=10.0, p_min=1e-3, p_max=10.0, jump_threshold=0.3,
+TOY_RLS = RLSSettings("stuck", forgetting=0.99, p0=10.0, p_min=1e-3, p_max=10.0, jump_threshold=0.3,
                       estimate_bias=True, bias_drift=0.5)
 
 

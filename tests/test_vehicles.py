@@ -36,7 +36,7 @@ def test_paper_vehicle_files_carry_the_scenario_values(file, scenario):
     assert vehicle.rls == scenario.rls
     assert (vehicle.adaptive, vehicle.excitation, vehicle.excitation_period) == (
         scenario.adaptive, scenario.excitation, scenario.excitation_period)
-    assert (vehicle.method, vehicle.measurement_delay) == ("pan", 1)
+    assert (vehicle.method, vehicle.measurement_delay) == ("pan", "auto")
     assert (vehicle.experiment.start_time, vehicle.experiment.stop_time,
             vehicle.experiment.step) == (0.0, scenario.stop_time, scenario.step)
     assert vehicle.rate_limit is None and np.array_equal(vehicle.w0, ones)
@@ -117,8 +117,12 @@ MISTAKES = [
     ("allocator.w0", 1.5, "allocator.w0: w0 must lie in [0, 1]"),
     ("allocator.excitation", -0.1, "allocator.excitation: must be >= 0"),
     ("allocator.excitation_period", 0.0, "allocator.excitation_period: must be > 0"),
-    ("allocator.measurement_delay", 0, "allocator.measurement_delay: must be >= 1"),
-    ("allocator.measurement_delay", 1.5, "allocator.measurement_delay: must be an integer"),
+    ("allocator.measurement_delay", 0, 'allocator.measurement_delay: must be "auto" or an integer '
+     "in [1, 100], got 0"),
+    ("allocator.measurement_delay", 1.5, "allocator.measurement_delay: must be \"auto\" or an "
+     "integer in [1, 100], got 1.5"),
+    ("allocator.measurement_delay", 101, "got 101"),
+    ("allocator.measurement_delay", "fast", "got 'fast'"),
 ]
 
 

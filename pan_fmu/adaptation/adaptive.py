@@ -16,11 +16,12 @@ identification). One ``step(t, h, v, y)``:
 4. returns u, w_hat, the integer status (:data:`pan_fmu.allocation.STATUS_CODES`), the
    iterations and s_hat, the outputs at t + h.
 
-``measurement_delay`` depends on the master's algorithm (docs/closed-loop.md "Timing convention").
-Under Gauss-Seidel (plant -> observer -> controller -> allocator) the y read at t_k is that of
-[t_k, t_k+1] under the current output u(t_k), produced one call ago: delay 1. Under Jacobi each
-link delays by one step: the observer's y read at t_k is that of [t_k-2, t_k-1], under the
-output produced three calls ago: delay 3.
+``measurement_delay`` is how many outputs ago the command that produced a call's y was output.
+It depends on the loop and on the master's algorithm (docs/estimation.md): under Gauss-Seidel
+(plant -> observer -> controller -> allocator) the y read at t_k is that of [t_k-1, t_k] under
+the output of the last call: delay 1. Under Jacobi each link delays by one step: 3 for that
+loop, 2 for plant -> controller -> allocator. ``"auto"``, the default, finds it from the data
+and follows it (:class:`~pan_fmu.adaptation.delay.DelayDetector`); an integer fixes it.
 """
 
 from __future__ import annotations
@@ -30,16 +31,42 @@ from typing import NamedTuple
 
 import numpy as np
 
+from pan_fmu.adaptation.delay import DelayDetector
 from pan_fmu.adaptation.estimation import NullSpaceExcitation, RLSSettings
 from pan_fmu.adaptation.fused import covers, fused_step
 from pan_fmu.adaptation.stuck import make_estimator
 from pan_fmu.allocation import STATUS_CODES, make_allocator
 from pan_fmu.blocks import as_step
 
-__all__ = ["AllocatorOutputs", "AdaptiveAllocator", "MEASUREMENT_DELAY"]
+__all__ = ["AllocatorOutputs", "AdaptiveAllocator", "MEASUREMENT_DELAY", "MAX_DELAY",
+           "check_delay"]
 
-#: ``measurement_delay`` for each master algorithm
+#: ``measurement_delay`` of the paper's loop (plant -> observer -> controller -> allocator) for
+#: each master algorithm
 MEASUREMENT_DELAY = {"gauss-seidel": 1, "jacobi": 3}
+#: the largest ``measurement_delay`` that may be given
+MAX_DELAY = 100
+
+
+def check_delay(value, name: str = "measurement_delay") -> int | str:
+    """``value`` as a measurement delay: ``"auto"`` or an integer in [1, :data:`MAX_DELAY`].
+
+    Examples
+    --------
+    >>> check_delay(3), check_delay("auto")
+    (3, 'auto')
+    >>> check_delay(0)
+    Traceback (most recent call last):
+    ...
+    ValueError: measurement_delay must be "auto" or an integer in [1, 100], got 0
+    """
+    if value == "auto" and isinstance(value, str):
+        return value
+    integral = isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+    if not integral or not 1 <= value <= MAX_DELAY:
+        raise ValueError(f'{name} must be "auto" or an integer in [1, {MAX_DELAY}], got '
+                         f"{value!r}")
+    return int(value)
 
 
 class AllocatorOutputs(NamedTuple):
@@ -50,6 +77,7 @@ class AllocatorOutputs(NamedTuple):
     status: int
     iterations: int
     s_hat: np.ndarray
+    delay: int
 
 
 class AdaptiveAllocator:
@@ -71,8 +99,9 @@ class AdaptiveAllocator:
         Amplitude of the null-space excitation, fraction of the half-range (0: off).
     excitation_period : float
         Fundamental period of the excitation (s).
-    measurement_delay : int
-        How many outputs ago the u that produced the y of a call was output (see module doc).
+    measurement_delay : int or "auto"
+        How many outputs ago the u that produced the y of a call was output (see module doc);
+        ``"auto"`` (the default) finds it from the data.
     w0 : array_like (m,), optional
         Initial estimate, default ones.
     **options
@@ -96,7 +125,7 @@ class AdaptiveAllocator:
         rls: RLSSettings | None = None,
         excitation: float = 0.0,
         excitation_period: float = 2.0,
-        measurement_delay: int = 1,
+        measurement_delay: int | str = "auto",
         w0=None,
         **options,
     ):
@@ -109,14 +138,20 @@ class AdaptiveAllocator:
             self.allocator.umin, self.allocator.umax, excitation, excitation_period,
             names=("excitation", "excitation_period"),
         )
-        if int(measurement_delay) != measurement_delay or measurement_delay < 1:
-            raise ValueError(f"measurement_delay must be an integer >= 1, got {measurement_delay}")
+        delay = check_delay(measurement_delay)
+        #: the delay in use; with "auto" it follows the detector
+        self.delay = 1 if delay == "auto" else delay
+        self.detector = (DelayDetector(self.allocator.B, self.allocator.umin, self.allocator.umax)
+                         if delay == "auto" and self.adaptive else None)
         #: the steps are made by one compiled call (:mod:`pan_fmu.adaptation.fused`): the same
         #: numbers as the step's calls one by one
         self.fused = self.adaptive and covers(self.allocator, self.estimator)
         start = np.zeros(self.m)
-        self.history = deque([start] * int(measurement_delay), maxlen=int(measurement_delay))
-        self._outputs = AllocatorOutputs(start, self.estimator.w, 0, 0, self.estimator.positions)
+        kept = self.detector.commands_needed if self.detector else self.delay
+        #: the last commands output, the newest last
+        self.history = deque([start] * kept, maxlen=kept)
+        self._outputs = AllocatorOutputs(start, self.estimator.w, 0, 0, self.estimator.positions,
+                                         self.delay)
 
     @property
     def method(self) -> str:
@@ -127,6 +162,11 @@ class AdaptiveAllocator:
     def outputs(self) -> AllocatorOutputs:
         """Current outputs (u = 0, w_hat = w0, status 0 before the first step)."""
         return self._outputs
+
+    @property
+    def command_of_y(self) -> np.ndarray:
+        """The command the y of the next call is paired with (that of ``delay`` outputs ago)."""
+        return self.history[-self.delay]
 
     @property
     def w_hat(self) -> np.ndarray:
@@ -142,22 +182,24 @@ class AdaptiveAllocator:
         Jacobi one step later, a yaw of at most r h off).
         """
         t, h = as_step(t, h)
+        if self.detector is not None:
+            self.delay = self.detector.observe(y, self.history, self.estimator.w, h)
         if self.fused:
             w_hat, result, u = fused_step(self.allocator, self.estimator, self.excitation,
-                                          self.history[0], t + h, v, y)
+                                          self.command_of_y, t + h, v, y)
         else:
             w_hat, result, u = self._parts_step(t, h, v, y, psi)
         s_hat = self.estimator.positions
         self.history.append(u)
         self._outputs = AllocatorOutputs(u, w_hat, STATUS_CODES[result.status], result.iterations,
-                                         s_hat)
+                                         s_hat, self.delay)
         return self._outputs
 
     def _parts_step(self, t: float, h: float, v, y, psi: float | None):
         """``(w_hat, result, u)`` of :meth:`step`, its parts called one by one: the update,
         the allocation of v - B s_hat, the excitation."""
         # a copy of the estimate
-        w_hat = (self.estimator.update(self.history[0], y, psi) if self.adaptive
+        w_hat = (self.estimator.update(self.command_of_y, y, psi, h) if self.adaptive
                  else self.estimator.w)
         s_hat = self.estimator.positions
         if any(s_hat.tolist()):  # the stuck actuators' force is given: allocate the rest

@@ -127,10 +127,10 @@ class RLSSettings:
     --------
     >>> RLSSettings().estimator, RLSSettings().memory
     ('stabilised', 5.0)
-    >>> RLSSettings(forgetting=0.99)
+    >>> RLSSettings(forgetting=0.99)  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    ValueError: forgetting is a setting of the paper and stuck estimators, not of the stabilised one (it forgets over memory, in seconds); give estimator = "paper" with it, or leave it out
+    ValueError: forgetting is a setting of the paper and stuck estimators, not of the ...
     """
 
     estimator: str = "stabilised"
@@ -182,6 +182,24 @@ class RLSSettings:
                              f"{self.bias_frame!r}")
         self._check_foreign()
 
+    def for_estimator(self, estimator: str, **changes) -> RLSSettings:
+        """These settings for another estimator: the settings every estimator reads are kept,
+        those of the others take their defaults, then ``changes`` apply.
+
+        Examples
+        --------
+        >>> paper = RLSSettings("paper", forgetting=0.99, estimate_bias=True)
+        >>> stabilised = paper.for_estimator("stabilised")
+        >>> stabilised.forgetting, stabilised.estimate_bias
+        (0.98, True)
+        """
+        foreign = PAPER_ONLY if estimator == "stabilised" else ()
+        if self.estimator == "stabilised" and estimator != "stabilised":
+            foreign = STABILISED_ONLY
+        kept = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
+                if f.name not in foreign}
+        return RLSSettings(**{**kept, **_defaults(foreign), "estimator": estimator, **changes})
+
     def _check_foreign(self) -> None:
         """A setting the chosen estimator does not read must keep its default."""
         stabilised = self.estimator == "stabilised"
@@ -200,6 +218,10 @@ class RLSSettings:
 
 #: every setting's default
 _DEFAULTS = {f.name: f.default for f in dataclasses.fields(RLSSettings)}
+
+
+def _defaults(names) -> dict:
+    return {name: _DEFAULTS[name] for name in names}
 
 
 class EffectivenessRLS:
@@ -307,8 +329,9 @@ class EffectivenessRLS:
         self.jump_count = 0
         self.resets += 1
 
-    def update(self, u, y, psi: float | None = None) -> np.ndarray:
-        """Take one measurement y of the force produced by u; return the new estimate of w.
+    def update(self, u, y, psi: float | None = None, h: float = 1.0) -> np.ndarray:
+        """Take one measurement y of the force produced by u; return the new estimate of w
+        (``h``, the step, is not read: the paper's forgetting is per call).
 
         ``psi`` is the heading (rad) y was measured at, needed in the earth frame and ignored
         in the body frame. A non-finite ``u``, ``y`` or ``psi``, or a u with

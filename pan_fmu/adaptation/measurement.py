@@ -91,7 +91,7 @@ class GuardedAllocator(AdaptiveAllocator):
     def step(self, t: float, h: float, v, y, psi: float | None = None):
         """As :meth:`AdaptiveAllocator.step`; a y the gate rejects counts as no measurement."""
         if self.adaptive:
-            verdict = self.gate.verdict(self.history[0], y)
+            verdict = self.gate.verdict(self.command_of_y, y)
             if verdict != self.rejecting:
                 y_text = np.array2string(np.asarray(y, dtype=float), precision=3)
                 self.notices.append((t, _NOTICES[verdict].format(

@@ -74,6 +74,7 @@ import numpy as np
 from scipy.special import stdtrit
 
 from pan_fmu.adaptation.estimation import EffectivenessRLS, RLSSettings
+from pan_fmu.adaptation.stabilised import StabilisedRLS
 
 __all__ = ["StuckActuatorRLS", "make_estimator"]
 
@@ -129,7 +130,7 @@ class StuckActuatorRLS:
     A plant of three equal actuators, the third stuck at 2 from the 30th update on; the
     estimator's command varies as an excitation would:
 
-    >>> settings = RLSSettings(forgetting=0.98, bias_drift=1.0)
+    >>> settings = RLSSettings("stuck", forgetting=0.98, bias_drift=1.0)
     >>> rls = StuckActuatorRLS([[1.0, 1.0, 1.0]], settings, lookback=5)
     >>> rng = np.random.default_rng(0)
     >>> for k in range(200):
@@ -145,7 +146,7 @@ class StuckActuatorRLS:
     def __init__(self, B, settings: RLSSettings | None = None, w0=None, bounds=None,
                  w_low: float = W_LOW, w_high: float = W_HIGH, lookback: int = LOOKBACK,
                  w_measure: float = W_MEASURE):
-        settings = RLSSettings() if settings is None else settings
+        settings = RLSSettings("stuck") if settings is None else settings
         self.rls = EffectivenessRLS(B, dataclasses.replace(settings, estimate_bias=True), w0)
         self.fast = EffectivenessRLS(B, dataclasses.replace(
             settings, estimate_bias=True, forgetting=min(settings.forgetting, FAST_FORGETTING),
@@ -205,8 +206,9 @@ class StuckActuatorRLS:
         """Covariance resets of the RLS so far."""
         return self.rls.resets
 
-    def update(self, u, y, psi: float | None = None) -> np.ndarray:
-        """Take one measurement y of the force produced by u; return the new estimate of w.
+    def update(self, u, y, psi: float | None = None, h: float = 1.0) -> np.ndarray:
+        """Take one measurement y of the force produced by u; return the new estimate of w
+        (``h``, the step, is not read: the paper's forgetting is per call).
 
         Both RLS updates are the paper's (:meth:`EffectivenessRLS.update
         <pan_fmu.adaptation.estimation.EffectivenessRLS.update>`), of y - B s_hat (the stuck
@@ -340,18 +342,24 @@ def _lag_correlation(x: np.ndarray) -> np.ndarray:
 
 
 def make_estimator(B, settings: RLSSettings | None = None, w0=None, bounds=None):
-    """The estimator ``settings.estimator`` names: ``"paper"`` an
+    """The estimator ``settings.estimator`` names: ``"stabilised"`` (the default) a
+    :class:`~pan_fmu.adaptation.stabilised.StabilisedRLS`, ``"paper"`` an
     :class:`~pan_fmu.adaptation.estimation.EffectivenessRLS`, ``"stuck"`` a
-    :class:`StuckActuatorRLS` (``bounds`` = (umin, umax) clip its positions).
+    :class:`StuckActuatorRLS`; ``bounds`` = (umin, umax) scale the stabilised estimator's
+    channels and clip the stuck one's positions.
 
     Examples
     --------
     >>> type(make_estimator([[1.0, 1.0]], RLSSettings(estimator="stuck"))).__name__
     'StuckActuatorRLS'
-    >>> type(make_estimator([[1.0, 1.0]])).__name__
+    >>> type(make_estimator([[1.0, 1.0]], RLSSettings(estimator="paper"))).__name__
     'EffectivenessRLS'
+    >>> type(make_estimator([[1.0, 1.0]])).__name__
+    'StabilisedRLS'
     """
     settings = RLSSettings() if settings is None else settings
     if settings.estimator == "stuck":
         return StuckActuatorRLS(B, settings, w0, bounds)
-    return EffectivenessRLS(B, settings, w0)
+    if settings.estimator == "paper":
+        return EffectivenessRLS(B, settings, w0)
+    return StabilisedRLS(B, settings, w0, bounds)

@@ -16,7 +16,9 @@ The schema (every key but ``campaign.scenario`` is optional)::
     timeout    = 600.0                      # s of wall time per run before it counts as failed
     algorithm  = "gauss-seidel"             # master algorithm: "jacobi" | "gauss-seidel"
     adaptive   = true                       # RLS estimation of the effectiveness on/off
-    estimator  = "paper"                    # "paper": RLS of w; "stuck": also stuck positions
+    estimator  = "paper"                    # "paper": the scenario's RLS of w; "stuck": also
+                                            # stuck positions; "stabilised": the default of
+                                            # exported allocators (docs/estimation.md)
     bias_frame = "body"                     # the estimator's bias: "body" | "earth" (vessel)
     excitation = 0.02                       # null-space excitation amplitude; default: scenario's
     runner     = "cosim"                    # "cosim": FMUs under our master; "loop": in-process

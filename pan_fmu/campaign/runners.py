@@ -95,7 +95,7 @@ def estimator_changes(base: Any, estimator: str, bias_frame: str) -> dict[str, A
     """
     if (estimator, bias_frame) == (base.rls.estimator, base.rls.bias_frame):
         return {}
-    return {"rls": dataclasses.replace(base.rls, estimator=estimator, bias_frame=bias_frame)}
+    return {"rls": base.rls.for_estimator(estimator, bias_frame=bias_frame)}
 
 
 def scenario_of(spec: RunSpec) -> Any:

@@ -7,12 +7,14 @@ element (``allocator.u[2] -> plant.u[2]``; an output named by one of its element
 the vessel's ``plant.eta[3] -> allocator.psi``). Every parameter of every FMU is written into the
 system with its value: the value the FMU's slave (``models/``) takes from the defaults of
 :mod:`pan_fmu.scenarios` (:func:`slave_parameters`; ``tests/test_cosim_scenarios.py`` checks
-them against the scenario dataclasses), and the allocator's ``measurement_delay`` of the
-chosen master algorithm (:data:`pan_fmu.adaptation.adaptive.MEASUREMENT_DELAY`). The default
-experiment is the scenario's stop time and communication step.
+them against the scenario dataclasses). The allocator's ``measurement_delay`` is its FMU's
+default, 0: the FMU finds the delay from the data, so the archive runs under either master
+algorithm; for a chosen algorithm it is fixed at the delay of that algorithm in the paper's loop
+(:data:`pan_fmu.adaptation.adaptive.MEASUREMENT_DELAY`), as the in-process loop sets it. The
+default experiment is the scenario's stop time and communication step.
 
-:func:`pack_scenarios` writes ``build/scalar.ssp`` and ``build/vessel.ssp`` (Gauss-Seidel
-settings, the project's default algorithm).
+:func:`pack_scenarios` writes ``build/scalar.ssp`` and ``build/vessel.ssp`` (the delay found
+by the allocator: the archives run under Jacobi and Gauss-Seidel alike).
 """
 
 from __future__ import annotations
@@ -94,7 +96,7 @@ def _element_names(fmu: Path, output: str) -> list[str]:
     return _elements(fmu, "output")[output]
 
 
-def scenario_system(name: str, fmu_dir: str | Path, algorithm: str = "gauss-seidel") -> System:
+def scenario_system(name: str, fmu_dir: str | Path, algorithm: str | None = None) -> System:
     """The system of scenario ``name`` over the FMUs in ``fmu_dir``.
 
     Parameters
@@ -103,8 +105,9 @@ def scenario_system(name: str, fmu_dir: str | Path, algorithm: str = "gauss-seid
         The scenario of :data:`pan_fmu.scenarios.SCENARIOS`.
     fmu_dir : str or Path
         Folder with the FMUs of :data:`FMU_NAMES` (``build/fmus``).
-    algorithm : {"gauss-seidel", "jacobi"}
-        Master algorithm the allocator's ``measurement_delay`` is set for.
+    algorithm : {"gauss-seidel", "jacobi"}, optional
+        Master algorithm the allocator's ``measurement_delay`` is fixed for; by default the
+        allocator finds it (``measurement_delay`` 0).
 
     Returns
     -------
@@ -126,7 +129,7 @@ def scenario_system(name: str, fmu_dir: str | Path, algorithm: str = "gauss-seid
     """
     if name not in SCENARIOS:
         raise ValueError(f"scenario must be one of {sorted(SCENARIOS)}, not {name!r}")
-    if algorithm not in MEASUREMENT_DELAY:
+    if algorithm is not None and algorithm not in MEASUREMENT_DELAY:
         raise ValueError(f"algorithm must be one of {sorted(MEASUREMENT_DELAY)}, not {algorithm!r}")
     scenario = SCENARIOS[name]()
     sources = {c: Path(fmu_dir) / f"{FMU_NAMES[name][c]}.fmu" for c in ORDER}
@@ -136,7 +139,7 @@ def scenario_system(name: str, fmu_dir: str | Path, algorithm: str = "gauss-seid
     components = []
     for component in ORDER:
         parameters = slave_parameters(sources[component])
-        if component == "allocator":
+        if component == "allocator" and algorithm is not None:
             parameters["measurement_delay"] = MEASUREMENT_DELAY[algorithm]
         components.append(Component(component, sources[component], parameters))
     connections = []
@@ -152,8 +155,9 @@ def scenario_system(name: str, fmu_dir: str | Path, algorithm: str = "gauss-seid
 
 
 def pack_scenarios(fmu_dir: str | Path, out_dir: str | Path,
-                   algorithm: str = "gauss-seidel") -> list[Path]:
-    """Write ``<out_dir>/scalar.ssp`` and ``<out_dir>/vessel.ssp`` from the FMUs in ``fmu_dir``.
+                   algorithm: str | None = None) -> list[Path]:
+    """Write ``<out_dir>/scalar.ssp`` and ``<out_dir>/vessel.ssp`` from the FMUs in ``fmu_dir``
+    (``algorithm`` as :func:`scenario_system` takes it).
 
     Returns
     -------

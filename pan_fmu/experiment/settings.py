@@ -73,7 +73,9 @@ class RunSettings:
         vessel ``x``, ``y``, ``psi``: the final set-point), as in a campaign.
     estimator : str, optional
         The allocator's estimator, one of :data:`~pan_fmu.adaptation.estimation.ESTIMATORS`:
-        ``"paper"`` (default) or ``"stuck"`` (docs/stuck-actuators.md).
+        ``"paper"`` (default: the scenario's own RLS and tuning), ``"stuck"``
+        (docs/stuck-actuators.md) or ``"stabilised"`` (the estimator exported allocators use
+        by default, with its defaults; docs/estimation.md).
     bias_frame : str, optional
         The frame of the estimator's bias, one of
         :data:`~pan_fmu.adaptation.estimation.BIAS_FRAMES`: ``"body"`` (default, the paper's)

@@ -9,14 +9,17 @@ in the script (docs/vehicles.md).
 Interface: inputs ``v[i]``, ``y[i]``, ``psi`` (the heading, read only with
 ``rls_bias_frame = "earth"``); outputs ``u[j]``, ``w_hat[j]``, ``status``,
 ``iterations``, ``s_hat[j]`` (the position of an actuator taken as stuck, 0 for the others:
-always 0 with the paper's estimator, ``rls_estimator = "paper"``); parameters ``B[i,j]``,
+always 0 unless ``rls_estimator = "stuck"``), ``delay`` (the measurement delay in use);
+parameters ``B[i,j]``,
 ``umin[j]``, ``umax[j]``, ``method``, ``adaptive``, ``rls_*`` (every field of RLSSettings,
 ``rls_estimator`` the estimator's name, ``rls_bias_frame`` the frame of its bias),
 ``excitation``, ``excitation_period``,
 ``measurement_delay``, ``w0[j]``, and with rate limits ``rate_limit[j]`` and ``rate_step``.
 
-The parameter ``measurement_delay`` pairs each y with the command that produced it (the timing
-convention of docs/closed-loop.md): 1 under Gauss-Seidel (the default), 3 under Jacobi. The
+The parameter ``measurement_delay`` pairs each y with the command that produced it
+(docs/estimation.md): 0, the default, finds the delay from the data and follows it (the output
+``delay`` says which it uses); 1 to 100 fixes it (1 for the paper's loop under Gauss-Seidel, 3
+under Jacobi). The
 estimator learns only from a y that carries a measurement (:mod:`pan_fmu.adaptation.measurement`): a
 silent y (an unconnected input) or an implausibly large one freezes the estimate, with a warning.
 """
@@ -30,6 +33,7 @@ import numpy as np
 from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
+from pan_fmu.adaptation.adaptive import MAX_DELAY
 from pan_fmu.adaptation.estimation import RLSSettings
 from pan_fmu.adaptation.measurement import GuardedAllocator
 from pan_fmu.allocation import ALLOCATORS
@@ -41,17 +45,34 @@ __all__ = ["AllocatorSlave"]
 
 #: descriptions of the RLS settings; every field of RLSSettings is an FMU parameter rls_<field>
 RLS_DESCRIPTIONS = {
-    "forgetting": "RLS forgetting factor lambda in (0, 1]",
+    "estimator": "estimator: stabilised (the default) | paper (the paper's RLS) | stuck (the "
+                 "paper's, also finds stuck actuators' positions)",
+    "memory": "stabilised RLS: time constant of the forgetting (s)",
+    "p_limit": "stabilised RLS: largest covariance, its initial and reset value",
+    "jump_sigma": "stabilised RLS: how far out of its RMS a prediction error counts, at most",
+    "forgetting": "paper RLS: forgetting factor lambda in (0, 1] per call",
     "p0": "RLS initial and reset covariance p0 (P = p0 I)",
     "p_min": "RLS lower bound on the eigenvalues of P",
     "p_max": "RLS upper bound on the eigenvalues of P",
     "jump_steps": "RLS consecutive jumps that reset the covariance (0: never)",
-    "estimator": "estimator: paper (RLS of w) | stuck (also finds stuck actuators' positions)",
     "bias_frame": "frame of the RLS bias: body (the paper's) | earth (turned by the input psi; "
                   "n = 3, surge, sway, yaw)",
 }
 #: RLS settings in the units of y (the others are dimensionless)
 RLS_IN_UNITS_OF_Y = ("jump_floor", "min_regressor")
+
+
+def _delay_parameter(delay: int | str) -> int:
+    """The FMU parameter of a measurement delay: 0 for "auto"."""
+    return 0 if delay == "auto" else int(delay)
+
+
+def _delay_setting(value: int) -> int | str:
+    """The measurement delay of the FMU parameter: "auto" for 0."""
+    if not 0 <= value <= MAX_DELAY:
+        raise ValueError(f"measurement_delay must be 0 (found from the data) or an integer in "
+                         f"[1, {MAX_DELAY}], got {value}")
+    return "auto" if value == 0 else int(value)
 
 
 def _described(text: str, channels: tuple[Channel, ...]) -> str | tuple[str, ...]:
@@ -112,8 +133,9 @@ class AllocatorSlave(BlockSlave):
                        "null-space excitation amplitude, fraction of the half-range (0: off)")
         self.parameter("excitation_period", ve.excitation_period, "s",
                        "fundamental period of the excitation")
-        self.parameter("measurement_delay", ve.measurement_delay, None,
-                       "outputs between a command and its y: 1 Gauss-Seidel, 3 Jacobi")
+        self.parameter("measurement_delay", np.int64(_delay_parameter(ve.measurement_delay)),
+                       None, "outputs between a command and its y: 0 found from the data "
+                       "(auto), or 1 to 100")
         self.parameter("w0", ve.w0, "1", _described("initial effectiveness estimate",
                                                      ve.actuators))
         if ve.rate_limit is not None:
@@ -141,6 +163,9 @@ class AllocatorSlave(BlockSlave):
         self.output("s_hat", (ve.m,), u_units,
                     _described("estimated position of the actuator if stuck (0: responding)",
                                ve.actuators), depends_on=depends)
+        self.output("delay", (), None, "measurement delay in use: outputs between a command "
+                    "and the y it produced", depends_on=depends, integer=True,
+                    initial_from=("measurement_delay",))
 
     def _rls_unit(self, name: str, value: np.ndarray) -> str | None:
         """Unit of the RLS setting ``name``: that of y, "1", or none (Integer, Boolean, or in
@@ -158,7 +183,7 @@ class AllocatorSlave(BlockSlave):
         return GuardedAllocator(
             p["B"], p["umin"], p["umax"], method=p["method"], adaptive=p["adaptive"], rls=rls,
             excitation=p["excitation"], excitation_period=p["excitation_period"],
-            measurement_delay=p["measurement_delay"], w0=p["w0"], **rates,
+            measurement_delay=_delay_setting(p["measurement_delay"]), w0=p["w0"], **rates,
         )
 
     def _stepped(self) -> None:
