@@ -55,9 +55,11 @@ class _Scenario:
         """Number of communication steps to ``stop_time``."""
         return whole_steps(self.stop_time, self.step)
 
-    def make_allocator(self, allocator: str, algorithm: str = "gauss-seidel", **options):
-        """The adaptive allocator block with this scenario's B, bounds and estimator settings."""
-        if algorithm not in MEASUREMENT_DELAY:
+    def make_allocator(self, allocator: str, algorithm: str | None = None, **options):
+        """The adaptive allocator block with this scenario's B, bounds and estimator settings;
+        its ``measurement_delay`` that of ``algorithm`` in this loop, or found from the data
+        (``"auto"``, as the Allocator FMU's default) without one."""
+        if algorithm is not None and algorithm not in MEASUREMENT_DELAY:
             raise ValueError(f"algorithm must be one of {sorted(MEASUREMENT_DELAY)}")
         return AdaptiveAllocator(
             self.B_matrix,
@@ -68,7 +70,7 @@ class _Scenario:
             rls=self.rls,
             excitation=self.excitation,
             excitation_period=self.excitation_period,
-            measurement_delay=MEASUREMENT_DELAY[algorithm],
+            measurement_delay=MEASUREMENT_DELAY.get(algorithm, "auto"),
             **options,
         )
 

@@ -10,6 +10,7 @@ from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 from test_fmus import FMI_WARNING, Instance, last_status
 
+from pan_fmu.adaptation.estimation import RLSSettings
 from pan_fmu.adaptation.measurement import PLAUSIBLE_FACTOR, GuardedAllocator, MeasurementGate
 from pan_fmu.build import VEHICLES_DIR
 from pan_fmu.fmi.build import compile_front
@@ -30,7 +31,6 @@ def random_vehicle(n: int, m: int) -> dict:
         "umin": (-rng.uniform(1.0, 2.0, m)).tolist(), "umax": rng.uniform(1.0, 2.0, m).tolist(),
         "virtual": {"units": "N"}, "actuators": {"units": "rad/s"},
         "allocator": {"excitation": 0.1, "excitation_period": 2.0},
-        "rls": {"forgetting": 0.95, "jump_threshold": 0.1},
         "experiment": {"stop_time": 60.0, "step": H},
     }
 
@@ -70,9 +70,11 @@ def test_exported_fmu_matches_the_library_step_for_step(export, case):
     n, m = vehicle.n, vehicle.m
     assert [k for k in kinds if kinds[k] == "input"] == names("v", n) + names("y", n) + ["psi"]
     assert [k for k in kinds if kinds[k] == "output"] == (
-        names("u", m) + names("w_hat", m) + ["status", "iterations"] + names("s_hat", m))
+        names("u", m) + names("w_hat", m) + ["status", "iterations"] + names("s_hat", m)
+        + ["delay"])
     assert set(names("B", n, m) + names("umin", m) + names("w0", m)
-               + ["method", "adaptive", "rls_forgetting", "rls_estimator", "excitation"]
+               + ["method", "adaptive", "rls_memory", "rls_forgetting", "rls_estimator",
+                  "excitation", "measurement_delay"]
                ) <= set(kinds)
     assert ("rate_limit[1]" in kinds) == (vehicle.rate_limit is not None)
 
@@ -173,7 +175,7 @@ def test_unconnected_y_freezes_the_estimate_with_one_warning(export):
 
 def test_a_huge_y_keeps_the_estimate_finite_and_it_recovers(export):
     vehicle, path = export((3, 7))
-    plain = vehicle.make_allocator()
+    plain = vehicle.make_allocator(rls=RLSSettings("paper"))  # an estimator the y throws off
     fmu = Instance(path)
     fmu.start()
     rng = np.random.default_rng(3)
@@ -197,7 +199,8 @@ def test_a_huge_y_keeps_the_estimate_finite_and_it_recovers(export):
             assert last_status(fmu, "fmi2DoStep") == "WARNING"
             assert fmu.log[-1][0] == FMI_WARNING and "beyond" in fmu.log[-1][1]
     fmu.close()
-    # the estimator alone is thrown off by that one y (NaN for good on some B, here far off)
+    # the paper's estimator alone is thrown off by that one y (NaN for good on some B, here far
+    # off; the stabilised one skips an error that overflows)
     assert not np.all(np.isfinite(plain.w_hat)) or np.max(np.abs(plain.w_hat - w)) > 0.3
     assert abs(w_hat[4] - 0.4) < 0.05 and np.all(np.abs(np.delete(w_hat, 4) - 1.0) < 0.1)
 

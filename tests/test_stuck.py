@@ -112,7 +112,8 @@ def test_the_estimator_is_chosen_and_validated_by_name():
         rls_settings({"estimator": "kalman"}, "rls_")
     with pytest.raises(ValueError, match="rls_estimator must be a string, got 3"):
         rls_settings({"estimator": 3}, "rls_")
-    with pytest.raises(ValueError, match="campaign.estimator: 'kalman' is not one of paper"):
+    with pytest.raises(ValueError,
+                       match="campaign.estimator: 'kalman' is not one of stabilised, paper"):
         default_config("vessel", runs=1, estimator="kalman")
     with pytest.raises(ValueError, match="estimator"):
         RunSettings("vessel", estimator="kalman")
@@ -166,7 +167,7 @@ def test_the_benchmark_prints_the_tables_per_estimator():
     assert "| stuck | effectiveness (2) |" in proc.stdout
     bad = subprocess.run([*script, "--estimators", "kalman"], cwd=root, capture_output=True,
                          text=True)
-    assert bad.returncode == 2 and "--estimators must name paper, stuck" in bad.stderr
+    assert bad.returncode == 2 and "--estimators must name stabilised, paper, stuck" in bad.stderr
 
 
 #: a plant of four thrusters with distinct columns, the RLS tuned as the vessel's (covariance

@@ -30,7 +30,7 @@ Examples
 >>> detector = DelayDetector(B, [-1.0, -1.0], [1.0, 1.0])
 >>> commands = [np.array([np.sin(k), np.cos(2.0 * k)]) for k in range(12)]
 >>> for k in range(3, 12):  # y is the force of the command output two calls earlier
-...     delay = detector.observe(B @ commands[k - 2], commands[: k + 1], np.ones(2), 0.01)
+...     delay = detector.observe(B @ commands[k - 2], commands[:k], np.ones(2), 0.01)
 >>> delay
 2
 """

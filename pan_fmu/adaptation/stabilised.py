@@ -135,7 +135,8 @@ def stabilised_step(theta, R, phi0, Bn, B, u, z, h, memory, r0, lo, hi, stats, j
     ``phi0`` holds the regressor's bias block (none without a bias), ``Bn`` the scaled B,
     ``z`` the scaled y; ``stats`` the noise level, the cumulative sum, the informative calls,
     the time since the last reset and whether a reset is armed. A u with
-    ``||B diag(u)||_F <= min_regressor`` changes nothing. Compiled with the kernels
+    ``||B diag(u)||_F <= min_regressor``, or a y whose prediction error overflows, changes
+    nothing. Compiled with the kernels
     (:mod:`pan_fmu.compiled`).
     """
     drive = (B * u).ravel()
@@ -146,6 +147,8 @@ def stabilised_step(theta, R, phi0, Bn, B, u, z, h, memory, r0, lo, hi, stats, j
     phi[:, :m] = Bn * u
     error = z - matvec(phi, theta)
     q = error.dot(error) / n
+    if not np.isfinite(q):  # a y beyond any force the actuators make: not a measurement
+        return theta, R, False
     forget = np.exp(-h / memory)
     stats[_SAMPLES] += 1.0
     stats[_SINCE] += h
@@ -292,7 +295,8 @@ class StabilisedRLS:
         """
         u = np.ascontiguousarray(u, dtype=float).reshape(self.m)
         y = np.ascontiguousarray(y, dtype=float).reshape(self.n)
-        if not (all_finite(u) and all_finite(y)):
+        z = y / self.scale
+        if not (all_finite(u) and all_finite(z)):
             return self.w
         if self.earth:
             if psi is None:
@@ -303,7 +307,7 @@ class StabilisedRLS:
             self._set_bias_block()
         s = self.settings
         self.theta, self.R, reset = stabilised_step(
-            self.theta, self.R, self._phi, self._Bn, self.B, u, y / self.scale, float(h),
+            self.theta, self.R, self._phi, self._Bn, self.B, u, z, float(h),
             float(s.memory), self._r0, self._lo, self._hi, self.stats, float(s.jump_sigma),
             int(s.jump_steps), float(s.min_regressor))
         self.resets += reset

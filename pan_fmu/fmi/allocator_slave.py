@@ -58,8 +58,9 @@ RLS_DESCRIPTIONS = {
     "bias_frame": "frame of the RLS bias: body (the paper's) | earth (turned by the input psi; "
                   "n = 3, surge, sway, yaw)",
 }
-#: RLS settings in the units of y (the others are dimensionless)
+#: RLS settings in the units of y, and in seconds (the others are dimensionless)
 RLS_IN_UNITS_OF_Y = ("jump_floor", "min_regressor")
+RLS_IN_SECONDS = ("memory",)
 
 
 def _delay_parameter(delay: int | str) -> int:
@@ -168,10 +169,12 @@ class AllocatorSlave(BlockSlave):
                     initial_from=("measurement_delay",))
 
     def _rls_unit(self, name: str, value: np.ndarray) -> str | None:
-        """Unit of the RLS setting ``name``: that of y, "1", or none (Integer, Boolean, or in
-        the units of a y whose units differ per element)."""
+        """Unit of the RLS setting ``name``: that of y, "s", "1", or none (Integer, Boolean, or
+        in the units of a y whose units differ per element)."""
         if value.dtype.kind != "f":
             return None
+        if name in RLS_IN_SECONDS:
+            return "s"
         return self.y_unit if name in RLS_IN_UNITS_OF_Y else "1"
 
     def make_block(self, p):
