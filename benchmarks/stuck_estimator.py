@@ -246,8 +246,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="the campaign whose cases are run (default: the vessel campaign)")
     parser.add_argument("--runs", type=int, default=None,
                         help="only the first RUNS cases (default: all of the campaign's)")
-    parser.add_argument("--estimators", default=",".join(ESTIMATORS),
-                        help="comma-separated, of " + ", ".join(ESTIMATORS))
+    parser.add_argument("--estimators", default="paper,stuck",
+                        help="comma-separated, of " + ", ".join(ESTIMATORS)
+                        + " (default: paper,stuck, the two the scenario's tuning is for)")
     parser.add_argument("--within", type=float, default=100.0,
                         help="the identification time that counts (s), default 100")
     parser.add_argument("--bias-drift", type=float, default=None,
