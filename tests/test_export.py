@@ -10,6 +10,7 @@ from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 from test_fmus import FMI_WARNING, Instance, last_status
 
+from pan_fmu.adaptation.delay import MAX_AUTO_DELAY
 from pan_fmu.adaptation.estimation import RLSSettings
 from pan_fmu.adaptation.measurement import PLAUSIBLE_FACTOR, GuardedAllocator, MeasurementGate
 from pan_fmu.build import VEHICLES_DIR
@@ -19,7 +20,7 @@ from pan_fmu.vehicle import load_vehicle, parse_vehicle
 
 #: (n, m) swept: the required sizes, a tall B (n > m) and the smallest
 SIZES = [(1, 2), (2, 4), (3, 7), (4, 8), (6, 16), (3, 2), (1, 1)]
-EXAMPLES = ["hexacopter.toml", "drillship.toml", "admire.toml", "harv.toml"]
+EXAMPLES = ["hexacopter.toml", "drillship.toml", "admire.toml", "harv.toml", "octocopter.toml"]
 H = 0.1
 
 
@@ -152,21 +153,28 @@ def test_closed_loop_with_a_linear_plant_identifies_a_lost_actuator(export):
 
 def test_unconnected_y_freezes_the_estimate_with_one_warning(export):
     vehicle, path = export((3, 7))
-    plain = vehicle.make_allocator()
+    plain = vehicle.make_allocator(measurement_delay=1)  # no gate, the delay given
+    found = vehicle.make_allocator()  # no gate, the delay to be found
     fmu = Instance(path)
     fmu.start()
     v = 0.3 * vehicle.B[:, 0]
     statuses = []
     for k in range(60):
         plain.step(k * H, H, v, np.zeros(3))
+        found.step(k * H, H, v, np.zeros(3))
         fmu.step(k * H, H, v=v)  # y is never set: it stays 0
         statuses.append(last_status(fmu, "fmi2DoStep"))
     assert np.array_equal(fmu.get("w_hat"), vehicle.w0)  # frozen at w0
     assert np.all(fmu.get("status") == 0)
-    assert statuses[1] == "WARNING" and statuses[2:] == ["OK"] * 58
+    # one warning, as soon as y is paired with a command other than zero: while the delay is
+    # being found, y = 0 may still be the force of the zero command before the first output
+    first = statuses.index("WARNING")
+    assert first <= MAX_AUTO_DELAY + 1 and statuses[first + 1:] == ["OK"] * (59 - first)
     silent = [text for status, text in fmu.log if "y is silent" in text]
-    assert len(silent) == 1 and "t = 0.1 s" in silent[0]
+    assert len(silent) == 1 and f"t = {first * H:g} s" in silent[0]
     assert plain.w_hat.min() < 0.1  # what the estimator alone learns from such a y
+    # a y that never changes confirms no delay: the estimator waits, as it does behind the gate
+    assert np.array_equal(found.w_hat, vehicle.w0) and not found.detector.confirmed
     # y connected: the estimation resumes and finds the lost actuator
     w_hat = linear_plant_loop(fmu, vehicle, steps=500, fault_at=0.0, lost=2, t0=6.0)
     fmu.close()
@@ -223,3 +231,26 @@ def test_measurement_gate_verdicts_and_the_guarded_allocator_elsewhere_unchanged
         a, b = plain.step(k * H, H, v, y), guarded.step(k * H, H, v, y)
         assert np.array_equal(a.u, b.u) and np.array_equal(a.w_hat, b.w_hat)
     assert guarded.notices == []
+
+
+@pytest.mark.parametrize("delay", [1, 2])
+def test_the_octocopters_fmu_holds_w_and_finds_the_delay_with_its_defaults(export, delay):
+    """FMPy drives the exported octocopter as a user would, every setting its default: exact
+    y, the force of the command output ``delay`` calls earlier, centre + sine demands at 100 Hz.
+    (With the paper's RLS the estimate left 1 within 3 s.) The FMU reports the delay it found."""
+    vehicle, path = export("octocopter.toml")
+    fmu = Instance(path)
+    fmu.start()
+    assert fmu.get("measurement_delay")[0] == 0  # found from the data, the default
+    B, step = vehicle.B, vehicle.experiment.step
+    centre = B @ np.full(8, 0.5)
+    amplitude = np.array([10.0, 2.0, 2.0, 0.1])
+    commands = [np.zeros(8)] * delay
+    for k in range(600):
+        t = k * step
+        v = centre + amplitude * np.sin(2 * np.pi * np.array([0.3, 0.5, 0.7, 0.9]) * t)
+        fmu.step(t, step, v=v, y=B @ commands[-delay])
+        commands = [*commands[1:], fmu.get("u")]
+    assert np.max(np.abs(fmu.get("w_hat") - 1.0)) < 1e-9
+    assert fmu.get("delay")[0] == delay
+    fmu.close()

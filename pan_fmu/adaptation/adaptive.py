@@ -183,7 +183,11 @@ class AdaptiveAllocator:
         """
         t, h = as_step(t, h)
         if self.detector is not None:
-            self.delay = self.detector.observe(y, self.history, self.estimator.w, h)
+            delay = self.detector.observe(y, self.history, h)
+            if delay != self.delay:  # what the estimator learnt was paired wrongly
+                self.delay = delay
+                self.estimator.reset_covariance()
+        y = self._measurement(t, y)
         if self.fused:
             w_hat, result, u = fused_step(self.allocator, self.estimator, self.excitation,
                                           self.command_of_y, t + h, v, y)
@@ -194,6 +198,14 @@ class AdaptiveAllocator:
         self._outputs = AllocatorOutputs(u, w_hat, STATUS_CODES[result.status], result.iterations,
                                          s_hat, self.delay)
         return self._outputs
+
+    def _measurement(self, t: float, y):
+        """The y the estimator learns from at t: y itself, or NaNs (no measurement) for a y
+        whose delay the detector could not check (before the delay is confirmed, the first
+        after a gap)."""
+        if self.detector is not None and not self.detector.trusted:
+            return np.full(self.n, np.nan)
+        return y
 
     def _parts_step(self, t: float, h: float, v, y, psi: float | None):
         """``(w_hat, result, u)`` of :meth:`step`, its parts called one by one: the update,

@@ -9,20 +9,26 @@ plant -> controller -> allocator), more with filters or delays of a user's own. 
 wrong command, a healthy vehicle looks faulty and the estimate goes wrong.
 
 :class:`DelayDetector` finds the delay d in 1..``max_delay`` as the one whose commands explain
-the *changes* of y best: for each candidate it keeps
+the *changes* of y best, with an effectiveness of their own: for each candidate it keeps the
+least-squares fit over the recent calls
 
-    J_d = sum_k lambda^(t - t_k) ||e_k,d||^2,
-    e_k,d = diag(c)^-1 ((y_k - y_(k-1)) - B diag(w_hat) (u_(k-d) - u_(k-d-1)))
+    J_d = min over w of sum_k lambda^(t - t_k) ||dz_k - Bn diag(w) du_(k,d)||^2,
+    dz_k = diag(c)^-1 (y_k - y_(k-1)),   du_(k,d) = u_(k-d) - u_(k-d-1),   Bn = diag(c)^-1 B
 
-with the estimator's current w_hat, c the channels' reach
-(:func:`~pan_fmu.adaptation.estimation.channel_scale`) and lambda a forgetting over ``memory``
-seconds. Changes, not values, so that a slowly varying force the model does not hold (a current,
-a stuck actuator's offset, a bias of the observer) cancels. The delay in use moves to the best
-candidate when that one's J is below :data:`SWITCH_RATIO` of the current one's (and the
-difference is above the level of exact data); while the commands stand still every candidate
-explains y alike, and pairing with any of them teaches the estimator the same. The detector is
-checked on every call, so a delay that changes (a master switched to another algorithm) is
-followed.
+with c the channels' reach (:func:`~pan_fmu.adaptation.estimation.channel_scale`) and lambda a
+forgetting over ``memory`` seconds. Changes, not values, so that a slowly varying force the
+model does not hold (a current, a stuck actuator's offset, a bias of the observer) cancels; a w
+of its own per candidate, not the estimator's, so that an estimate learnt with a wrong delay
+cannot hide the right one. The delay is *confirmed* the first time one candidate's J is below
+:data:`SWITCH_RATIO` of every other's, the difference above the level of exact data
+(:data:`SCORE_FLOOR`, relative to the changes of y): with too few calls every candidate fits,
+and while the commands stand still every candidate explains y alike, so until then nothing is
+known and the estimator learns nothing (the first calls of a start, a few). From then on the
+delay in use moves to the best candidate when that one's J is below :data:`SWITCH_RATIO` of the
+current one's, with the same floor; while the candidates tie, pairing with any of them teaches
+the estimator the same. The detector is checked on every call, so a delay
+that changes (a master switched to another algorithm) is followed; the adaptive allocator then
+resets the estimator's covariance, since what it learnt was paired with the wrong commands.
 
 Examples
 --------
@@ -30,7 +36,7 @@ Examples
 >>> detector = DelayDetector(B, [-1.0, -1.0], [1.0, 1.0])
 >>> commands = [np.array([np.sin(k), np.cos(2.0 * k)]) for k in range(12)]
 >>> for k in range(3, 12):  # y is the force of the command output two calls earlier
-...     delay = detector.observe(B @ commands[k - 2], commands[:k], np.ones(2), 0.01)
+...     delay = detector.observe(B @ commands[k - 2], commands[:k], 0.01)
 >>> delay
 2
 """
@@ -40,7 +46,7 @@ from __future__ import annotations
 import numpy as np
 
 from pan_fmu.adaptation.estimation import channel_scale
-from pan_fmu.compiled import jit, matvec
+from pan_fmu.compiled import jit, matvec, solve
 
 __all__ = ["DelayDetector", "MAX_AUTO_DELAY", "SWITCH_RATIO", "delay_scores"]
 
@@ -48,25 +54,39 @@ __all__ = ["DelayDetector", "MAX_AUTO_DELAY", "SWITCH_RATIO", "delay_scores"]
 MAX_AUTO_DELAY = 8
 #: a candidate takes over when its score is below this fraction of the current delay's
 SWITCH_RATIO = 0.25
-#: scores closer than this (units of the channels' reach, squared) are a tie: exact data
-SCORE_FLOOR = 1e-12
+#: scores closer than this fraction of the changes of y (their sum of squares) are a tie
+SCORE_FLOOR = 1e-10
+#: ridge of each candidate's fit, a fraction of its information's mean diagonal
+RIDGE = 1e-9
 #: time constant (s) of the scores' forgetting
 DETECTION_MEMORY = 2.0
 
 
 @jit
-def delay_scores(scores: np.ndarray, change: np.ndarray, Bn: np.ndarray, w: np.ndarray,
-                 commands: np.ndarray, forget: float) -> None:
-    """Update ``scores[d - 1]`` in place for every candidate delay d (see module doc).
+def delay_scores(information: np.ndarray, fit: np.ndarray, energy: float, change: np.ndarray,
+                 Bn: np.ndarray, commands: np.ndarray, forget: float
+                 ) -> tuple[np.ndarray, float]:
+    """Update every candidate's least-squares fit in place; return the scores J_d and the
+    energy of the changes of y (see module doc).
 
-    ``change`` is the scaled change of y, ``commands`` the last ``len(scores) + 1`` commands,
-    the newest last. Compiled with the kernels (:mod:`pan_fmu.compiled`).
+    ``information`` (D, m, m) and ``fit`` (D, m) hold each candidate's sums of du^T Bn^T Bn du
+    and du^T Bn^T dz; ``change`` is the scaled change of y, ``commands`` the last D + 1
+    commands, the newest last. Compiled with the kernels (:mod:`pan_fmu.compiled`).
     """
+    count, m = fit.shape
     newest = commands.shape[0] - 1
-    for d in range(1, scores.size + 1):
+    energy = forget * energy + change.dot(change)
+    scores = np.empty(count)
+    for d in range(1, count + 1):
         step = commands[newest - d + 1] - commands[newest - d]
-        error = change - matvec(Bn, w * step)
-        scores[d - 1] = forget * scores[d - 1] + error.dot(error)
+        regressor = Bn * step
+        information[d - 1] = forget * information[d - 1] + regressor.T @ regressor
+        fit[d - 1] = forget * fit[d - 1] + matvec(np.ascontiguousarray(regressor.T), change)
+        ridge = RIDGE * np.trace(information[d - 1]) / m + 1e-300
+        system = information[d - 1] + ridge * np.eye(m)
+        solution = solve(system, fit[d - 1].copy().reshape(m, 1))[:, 0]
+        scores[d - 1] = max(energy - fit[d - 1].dot(solution), 0.0)
+    return scores, energy
 
 
 class DelayDetector:
@@ -91,6 +111,11 @@ class DelayDetector:
         The delay in use.
     scores : ndarray (max_delay,)
         J_d of every candidate.
+    scored : bool
+        Whether the last call's y was scored (not the first after a start or a gap in y, whose
+        change is unknown).
+    confirmed : bool
+        Whether one candidate has stood out of all the others yet (see module doc).
     """
 
     def __init__(self, B, umin, umax, max_delay: int = MAX_AUTO_DELAY,
@@ -101,7 +126,13 @@ class DelayDetector:
         self.max_delay = int(max_delay)
         self.memory = float(memory)
         self.delay = int(delay)
+        m = B.shape[1]
         self.scores = np.zeros(self.max_delay)
+        self.energy = 0.0
+        self._information = np.zeros((self.max_delay, m, m))
+        self._fit = np.zeros((self.max_delay, m))
+        self.scored = False
+        self.confirmed = False
         self._last = np.full(B.shape[0], np.nan)
 
     @property
@@ -109,7 +140,7 @@ class DelayDetector:
         """How many of the last commands :meth:`observe` reads."""
         return self.max_delay + 1
 
-    def observe(self, y, commands, w_hat, h: float) -> int:
+    def observe(self, y, commands, h: float) -> int:
         """Score y against the last commands; return the delay to pair y with.
 
         Parameters
@@ -120,27 +151,36 @@ class DelayDetector:
         commands : sequence of array_like (m,)
             The commands output so far, the newest last (at least :attr:`commands_needed`;
             fewer at the start are taken as zeros before the first).
-        w_hat : array_like (m,)
-            The effectiveness estimate before this call's update.
         h : float
             The step (s).
         """
         z = np.asarray(y, dtype=float) / self.scale
+        self.scored = False
         if not np.isfinite(z).all():
             self._last[:] = np.nan
             return self.delay
         change, self._last = z - self._last, z
         if not np.isfinite(change).all():
             return self.delay
+        self.scored = True
         recent = np.zeros((self.commands_needed, self._Bn.shape[1]))
         tail = list(commands)[-self.commands_needed:]
         if tail:
             recent[self.commands_needed - len(tail):] = tail
-        delay_scores(self.scores, change, self._Bn, np.asarray(w_hat, dtype=float), recent,
-                     float(np.exp(-h / self.memory)))
-        best = int(np.argmin(self.scores)) + 1
-        current = self.scores[self.delay - 1]
-        if (best != self.delay and self.scores[best - 1] < SWITCH_RATIO * current
-                and current - self.scores[best - 1] > SCORE_FLOOR):
-            self.delay = best
+        self.scores, self.energy = delay_scores(self._information, self._fit, self.energy, change,
+                                                self._Bn, recent, float(np.exp(-h / self.memory)))
+        order = np.argsort(self.scores)
+        best = int(order[0]) + 1
+        rival = self.scores[self.delay - 1] if self.confirmed else self.scores[order[1]]
+        if self._stands_out(self.scores[best - 1], rival):
+            self.delay, self.confirmed = best, True
         return self.delay
+
+    @property
+    def trusted(self) -> bool:
+        """Whether the estimator may learn from the last call's y: scored, and the delay
+        confirmed."""
+        return self.scored and self.confirmed
+
+    def _stands_out(self, score: float, rival: float) -> bool:
+        return score < SWITCH_RATIO * rival and rival - score > SCORE_FLOOR * self.energy

@@ -63,7 +63,8 @@ class MeasurementGate:
         self.bound = PLAUSIBLE_FACTOR * float(np.max(np.abs(self.B) @ reach))
 
     def verdict(self, u, y) -> str | None:
-        """``"silent"``, ``"implausible"`` or None (y is a measurement to learn from)."""
+        """``"silent"``, ``"implausible"`` or None (y is a measurement to learn from), for the
+        y paired with the command u."""
         values = np.asarray(y, dtype=float).ravel().tolist()  # a few floats: Python is faster
         if not all(map(math.isfinite, values)):
             return None  # the estimator skips it itself
@@ -88,8 +89,9 @@ class GuardedAllocator(AdaptiveAllocator):
         self.rejecting: str | None = None
         self.notices: list[tuple[float, str]] = []
 
-    def step(self, t: float, h: float, v, y, psi: float | None = None):
-        """As :meth:`AdaptiveAllocator.step`; a y the gate rejects counts as no measurement."""
+    def _measurement(self, t: float, y):
+        """As :meth:`AdaptiveAllocator._measurement`; a y the gate rejects, judged against the
+        command it is paired with, counts as no measurement."""
         if self.adaptive:
             verdict = self.gate.verdict(self.command_of_y, y)
             if verdict != self.rejecting:
@@ -98,5 +100,5 @@ class GuardedAllocator(AdaptiveAllocator):
                     y=y_text, bound=self.gate.bound, factor=PLAUSIBLE_FACTOR)))
                 self.rejecting = verdict
             if verdict is not None:
-                y = np.full(self.n, np.nan)
-        return super().step(t, h, v, y, psi)
+                return np.full(self.n, np.nan)
+        return super()._measurement(t, y)

@@ -206,6 +206,11 @@ class StuckActuatorRLS:
         """Covariance resets of the RLS so far."""
         return self.rls.resets
 
+    def reset_covariance(self) -> None:
+        """Reset the covariance of both RLS (the estimates are kept)."""
+        self.rls.reset_covariance()
+        self.fast.reset_covariance()
+
     def update(self, u, y, psi: float | None = None, h: float = 1.0) -> np.ndarray:
         """Take one measurement y of the force produced by u; return the new estimate of w
         (``h``, the step, is not read: the paper's forgetting is per call).
