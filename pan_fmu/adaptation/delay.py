@@ -21,7 +21,9 @@ model does not hold (a current, a stuck actuator's offset, a bias of the observe
 of its own per candidate, not the estimator's, so that an estimate learnt with a wrong delay
 cannot hide the right one. The delay is *confirmed* the first time one candidate's J is below
 :data:`SWITCH_RATIO` of every other's, the difference above the level of exact data
-(:data:`SCORE_FLOOR`, relative to the changes of y): with too few calls every candidate fits,
+(:data:`SCORE_FLOOR`, relative to the changes of y), once the calls scored give at least twice
+as many equations as a fit has unknowns (n per call, m unknowns): with fewer every candidate
+fits,
 and while the commands stand still every candidate explains y alike, so until then nothing is
 known and the estimator learns nothing (the first calls of a start, a few). From then on the
 delay in use moves to the best candidate when that one's J is below :data:`SWITCH_RATIO` of the
@@ -133,6 +135,9 @@ class DelayDetector:
         self._fit = np.zeros((self.max_delay, m))
         self.scored = False
         self.confirmed = False
+        self.calls_scored = 0
+        #: calls scored before a delay can be confirmed: 2 m + n equations of n
+        self.calls_needed = -(-(2 * m + B.shape[0]) // B.shape[0])
         self._last = np.full(B.shape[0], np.nan)
 
     @property
@@ -163,6 +168,7 @@ class DelayDetector:
         if not np.isfinite(change).all():
             return self.delay
         self.scored = True
+        self.calls_scored += 1
         recent = np.zeros((self.commands_needed, self._Bn.shape[1]))
         tail = list(commands)[-self.commands_needed:]
         if tail:
@@ -172,7 +178,8 @@ class DelayDetector:
         order = np.argsort(self.scores)
         best = int(order[0]) + 1
         rival = self.scores[self.delay - 1] if self.confirmed else self.scores[order[1]]
-        if self._stands_out(self.scores[best - 1], rival):
+        if self.calls_scored >= self.calls_needed and self._stands_out(self.scores[best - 1],
+                                                                        rival):
             self.delay, self.confirmed = best, True
         return self.delay
 
