@@ -23,10 +23,14 @@ A second table runs the same trials with the paper's RLS at its defaults (``RLSS
 "paper")``, what a vehicle file without an ``[rls]`` table got before the stabilised estimator)
 and the delay given, for comparison.
 
+With ``--figure PATH`` it also draws w_hat against the truth in the noisy closed loop of the
+octocopter and of the paper's vessel (docs/figures/estimation_vehicles.png).
+
 Usage::
 
-    python benchmarks/estimation.py              # every vehicle, two processes (about 2 min)
+    python benchmarks/estimation.py              # every vehicle, two processes (about 1 min)
     python benchmarks/estimation.py --workers 1 --vehicles hexacopter octocopter
+    python benchmarks/estimation.py --figure docs/figures/estimation_vehicles.png
 """
 
 from __future__ import annotations
@@ -103,12 +107,48 @@ def print_table(rows: list[dict], with_delay: bool) -> None:
         print("| " + " | ".join(cells) + " |")
 
 
+#: the vehicles and the trial of the figure
+FIGURE = (("octocopter", "Octocopter, 4 x 8, 100 Hz"), ("paper_vessel", "Supply vessel, 3 x 6, "
+                                                                        "3.6 Hz"))
+FIGURE_TRIAL = Trial(loop="closed", noise=0.01)
+
+
+def draw_figure(path: Path) -> None:
+    """w_hat_j against w_j, in the noisy closed loop, for the vehicles of :data:`FIGURE`."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, axes = plt.subplots(1, len(FIGURE), figsize=(11, 3.8), sharey=True)
+    for ax, (stem, title) in zip(axes, FIGURE, strict=True):
+        result = run_trial(load_vehicle(VEHICLES / f"{stem}.toml"), FIGURE_TRIAL,
+                           rls=RLSSettings())
+        for j in range(result.w.shape[1]):
+            line, = ax.plot(result.t, result.w_hat[:, j], lw=1.0, label=f"w_hat{j + 1}")
+            ax.plot(result.t, result.w[:, j], lw=0.8, ls="--", color=line.get_color())
+        ax.set(title=title, xlabel="t [s]", ylim=(-0.05, 1.1))
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("effectiveness (dashed: truth)")
+    axes[-1].legend(fontsize=7, ncol=2, loc="lower left")
+    figure.suptitle("The default estimator, closed loop, 1 % noise on y: actuator 2 to 0.5 at "
+                    "10 s, the last lost at 30 s", fontsize=10)
+    figure.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=110)
+    print(f"wrote {path}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--vehicles", nargs="*", default=None,
                         help="vehicle file stems (default: every file of examples/vehicles)")
+    parser.add_argument("--figure", type=Path, default=None,
+                        help="also draw the figure of w_hat against the truth into this PNG")
     args = parser.parse_args()
+    if args.figure is not None:
+        draw_figure(args.figure)
     paths = sorted(VEHICLES.glob("*.toml"))
     if args.vehicles:
         paths = [p for p in paths if p.stem in args.vehicles]

@@ -28,13 +28,16 @@ TOLERANCE = 1e-9
 
 @pytest.fixture(scope="session")
 def archives(tmp_path_factory) -> dict[str, Path]:
-    """``<algorithm>/<scenario>.ssp`` over freshly built FMUs."""
+    """``<algorithm>/<scenario>.ssp`` over freshly built FMUs, the measurement delay fixed for
+    the algorithm, and ``auto/<scenario>.ssp`` as `pan-fmu build` packs them (the delay found by
+    the allocator)."""
     root = tmp_path_factory.mktemp("scenario_ssp")
     build_all(root / "fmus")
     out = {}
-    for algorithm in ("gauss-seidel", "jacobi"):
-        for path in pack_scenarios(root / "fmus", root / algorithm, algorithm):
-            out[f"{algorithm}/{path.stem}"] = path
+    for algorithm in ("gauss-seidel", "jacobi", None):
+        folder = algorithm or "auto"
+        for path in pack_scenarios(root / "fmus", root / folder, algorithm):
+            out[f"{folder}/{path.stem}"] = path
     return out
 
 
@@ -150,6 +153,38 @@ def test_vessel_archive_carries_the_scenario_defaults(archives):
     np.testing.assert_array_equal(_table(controller, "ref_eta", (k, 3)),
                                   scenario.reference.points)
     _check_allocator(p["allocator"], scenario, 1)
+
+
+# --- the default archives: the delay found, under either algorithm ------------------------------
+
+#: the largest deviation of a run with the delay found from the run with the delay given:
+#: scalar, every column; vessel, w_hat and eta (the first calls, before the delay is
+#: confirmed, are not learnt from)
+FOUND_TOLERANCE = {"scalar": {"": 1e-12}, "vessel": {"w_hat": 0.01, "eta": 1e-3}}
+
+
+@pytest.mark.parametrize("scenario", ["scalar", "vessel"])
+@pytest.mark.parametrize(("algorithm", "delay"), [("gauss-seidel", 1), ("jacobi", 3)])
+def test_the_default_archives_find_the_delay_under_either_algorithm(runs, archives, scenario,
+                                                                     algorithm, delay):
+    _, p = _parameters(archives[f"auto/{scenario}"])
+    assert p["allocator"]["measurement_delay"] == 0
+    found = simulate(archives[f"auto/{scenario}"], STOP[scenario], algorithm=algorithm)
+    assert found["allocator.delay"][-1] == delay
+    assert np.count_nonzero(np.diff(found["allocator.delay"])) <= 1  # found once, then kept
+    given = runs["ours", algorithm, scenario, False]
+    for part, tolerance in FOUND_TOLERANCE[scenario].items():
+        for name in given.dtype.names:
+            if part in name and name != "allocator.delay":
+                np.testing.assert_allclose(found[name].astype(float), given[name].astype(float),
+                                           rtol=0, atol=tolerance, err_msg=name)
+
+
+def test_the_default_scalar_archive_runs_with_the_masters_default_algorithm(archives):
+    """Packed for no algorithm, the scalar loop holds its reference under simulate's default
+    (with the delay of Gauss-Seidel fixed, it diverged to 6e144 under Jacobi)."""
+    result = simulate(archives["auto/scalar"], STOP["scalar"])
+    assert np.max(np.abs(result["plant.x"])) < 3.0
 
 
 # --- the co-simulation reproduces the in-process loop and libcosim ------------------------------
