@@ -30,9 +30,12 @@ def test_a_delay_that_changes_is_followed_within_two_memories():
     rng = np.random.default_rng(0)
     commands = [rng.uniform(-1, 1, 3) for _ in range(1000)]
     seen = []
+    for k in range(10):
+        detector.record(commands[k])
     for k in range(10, 1000):
         delay = 2 if k < 200 else 4
-        seen.append(detector.observe(PAIR.B @ commands[k - delay], commands[:k], 0.01))
+        seen.append(detector.observe(PAIR.B @ commands[k - delay], 0.01))
+        detector.record(commands[k])
     assert seen[5:190] == [2] * 185 and seen[590:] == [4] * 400
 
 
@@ -42,16 +45,23 @@ def test_standing_commands_leave_the_delay_as_it_is():
     command = np.array([0.2, -0.4, 0.6])
     for k in range(200):
         noise = 1e-3 * np.sin(k)
-        assert detector.observe(PAIR.B @ command + noise, [command] * 9, 0.01) == 3
+        assert detector.observe(PAIR.B @ command + noise, 0.01) == 3
+        detector.record(command)
+    assert not detector.confirmed
 
 
 def test_a_silent_or_broken_y_is_not_scored():
     detector = DelayDetector(PAIR.B, PAIR.umin, PAIR.umax)
-    detector.observe([0.1, 0.2], [np.ones(3)] * 9, 0.01)
-    before = detector.scores.copy()
-    detector.observe([np.nan, 0.2], [np.ones(3)] * 9, 0.01)
-    detector.observe([0.1, 0.3], [np.ones(3)] * 9, 0.01)  # no change across the gap
-    assert np.array_equal(detector.scores, before * 1.0)
+    for k in range(9):
+        detector.record(np.full(3, 0.1 * k))
+    detector.observe([0.1, 0.2], 0.01)
+    before = detector.energy
+    detector.observe([np.nan, 0.2], 0.01)
+    assert not detector.scored
+    detector.observe([0.1, 0.3], 0.01)  # no change across the gap
+    assert not detector.scored and detector.energy == before
+    detector.observe([0.1, 0.4], 0.01)
+    assert detector.scored and detector.energy > before
 
 
 def test_an_offset_the_model_does_not_hold_does_not_move_the_delay():
@@ -59,9 +69,10 @@ def test_an_offset_the_model_does_not_hold_does_not_move_the_delay():
     rng = np.random.default_rng(3)
     commands = [rng.uniform(-1, 1, 3) for _ in range(300)]
     detector = DelayDetector(PAIR.B, PAIR.umin, PAIR.umax)
-    for k in range(10, 300):
+    for k in range(300):
         offset = np.array([0.8, -0.5]) + 0.001 * k
-        delay = detector.observe(PAIR.B @ commands[k - 3] + offset, commands[:k], 0.01)
+        delay = detector.observe(PAIR.B @ commands[k - 3] + offset if k >= 3 else offset, 0.01)
+        detector.record(commands[k])
     assert delay == 3
 
 

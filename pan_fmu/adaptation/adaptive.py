@@ -147,7 +147,7 @@ class AdaptiveAllocator:
         #: numbers as the step's calls one by one
         self.fused = self.adaptive and covers(self.allocator, self.estimator)
         start = np.zeros(self.m)
-        kept = self.detector.commands_needed if self.detector else self.delay
+        kept = self.detector.max_delay if self.detector else self.delay
         #: the last commands output, the newest last
         self.history = deque([start] * kept, maxlen=kept)
         self._outputs = AllocatorOutputs(start, self.estimator.w, 0, 0, self.estimator.positions,
@@ -183,7 +183,7 @@ class AdaptiveAllocator:
         """
         t, h = as_step(t, h)
         if self.detector is not None:
-            delay = self.detector.observe(y, self.history, h)
+            delay = self.detector.observe(y, h)
             if delay != self.delay:  # what the estimator learnt was paired wrongly
                 self.delay = delay
                 self.estimator.reset_covariance()
@@ -195,6 +195,8 @@ class AdaptiveAllocator:
             w_hat, result, u = self._parts_step(t, h, v, y, psi)
         s_hat = self.estimator.positions
         self.history.append(u)
+        if self.detector is not None:
+            self.detector.record(u)
         self._outputs = AllocatorOutputs(u, w_hat, STATUS_CODES[result.status], result.iterations,
                                          s_hat, self.delay)
         return self._outputs

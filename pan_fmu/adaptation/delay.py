@@ -31,14 +31,17 @@ current one's, with the same floor; while the candidates tie, pairing with any o
 the estimator the same. The detector is checked on every call, so a delay
 that changes (a master switched to another algorithm) is followed; the adaptive allocator then
 resets the estimator's covariance, since what it learnt was paired with the wrong commands.
+Each call adds to the fits; the fits themselves (a small solve per candidate) are computed on
+every call until a delay is confirmed, then :data:`FITS_PER_MEMORY` times per memory.
 
 Examples
 --------
 >>> B = np.array([[1.0, 1.0]])
 >>> detector = DelayDetector(B, [-1.0, -1.0], [1.0, 1.0])
 >>> commands = [np.array([np.sin(k), np.cos(2.0 * k)]) for k in range(12)]
->>> for k in range(3, 12):  # y is the force of the command output two calls earlier
-...     delay = detector.observe(B @ commands[k - 2], commands[:k], 0.01)
+>>> for k in range(12):  # y is the force of the command output two calls earlier
+...     delay = detector.observe(B @ commands[k - 2] if k >= 2 else [0.0], 0.01)
+...     detector.record(commands[k])
 >>> delay
 2
 """
@@ -50,7 +53,7 @@ import numpy as np
 from pan_fmu.adaptation.estimation import channel_scale
 from pan_fmu.compiled import jit, matvec, solve
 
-__all__ = ["DelayDetector", "MAX_AUTO_DELAY", "SWITCH_RATIO", "delay_scores"]
+__all__ = ["DelayDetector", "MAX_AUTO_DELAY", "SWITCH_RATIO", "delay_information", "delay_scores"]
 
 #: the largest delay the detector considers
 MAX_AUTO_DELAY = 8
@@ -62,33 +65,49 @@ SCORE_FLOOR = 1e-10
 RIDGE = 1e-9
 #: time constant (s) of the scores' forgetting
 DETECTION_MEMORY = 2.0
+#: once a delay is confirmed, the scores are computed this many times per memory (every call
+#: until then)
+FITS_PER_MEMORY = 20
 
 
 @jit
-def delay_scores(information: np.ndarray, fit: np.ndarray, energy: float, change: np.ndarray,
-                 Bn: np.ndarray, commands: np.ndarray, forget: float
-                 ) -> tuple[np.ndarray, float]:
-    """Update every candidate's least-squares fit in place; return the scores J_d and the
-    energy of the changes of y (see module doc).
+def delay_information(information: np.ndarray, fit: np.ndarray, gram: np.ndarray,
+                      Bn: np.ndarray, commands: np.ndarray, last: np.ndarray, z: np.ndarray,
+                      energy: float, forget: float) -> tuple[bool, float]:
+    """Add the call of the scaled measurement ``z`` to every candidate's least-squares fit, in
+    place (see module doc): ``(scored, energy)``.
 
-    ``information`` (D, m, m) and ``fit`` (D, m) hold each candidate's sums of du^T Bn^T Bn du
-    and du^T Bn^T dz; ``change`` is the scaled change of y, ``commands`` the last D + 1
-    commands, the newest last. Compiled with the kernels (:mod:`pan_fmu.compiled`).
+    ``information`` (D, m, m) and ``fit`` (D, m) hold each candidate's sums of
+    du^T Bn^T Bn du and du^T Bn^T dz, ``energy`` that of dz^T dz; ``gram`` is Bn^T Bn,
+    ``commands`` the last D + 1 commands, the newest last, ``last`` the previous z (NaN after
+    a gap), replaced by ``z``. A ``z`` with a NaN or Inf, or the first after one, is not
+    scored. Compiled with the kernels (:mod:`pan_fmu.compiled`).
     """
-    count, m = fit.shape
+    change = z - last
+    last[:] = z
+    if not np.isfinite(change).all():
+        return False, energy
+    count = fit.shape[0]
     newest = commands.shape[0] - 1
-    energy = forget * energy + change.dot(change)
-    scores = np.empty(count)
+    projected = matvec(np.ascontiguousarray(Bn.T), change)
     for d in range(1, count + 1):
         step = commands[newest - d + 1] - commands[newest - d]
-        regressor = Bn * step
-        information[d - 1] = forget * information[d - 1] + regressor.T @ regressor
-        fit[d - 1] = forget * fit[d - 1] + matvec(np.ascontiguousarray(regressor.T), change)
-        ridge = RIDGE * np.trace(information[d - 1]) / m + 1e-300
-        system = information[d - 1] + ridge * np.eye(m)
-        solution = solve(system, fit[d - 1].copy().reshape(m, 1))[:, 0]
-        scores[d - 1] = max(energy - fit[d - 1].dot(solution), 0.0)
-    return scores, energy
+        information[d - 1] = forget * information[d - 1] + gram * np.outer(step, step)
+        fit[d - 1] = forget * fit[d - 1] + step * projected
+    return True, forget * energy + change.dot(change)
+
+
+@jit
+def delay_scores(information: np.ndarray, fit: np.ndarray, energy: float) -> np.ndarray:
+    """Every candidate's residual J_d: ``energy - fit^T information^-1 fit``, the information
+    with a small ridge (:data:`RIDGE`). Compiled with the kernels (:mod:`pan_fmu.compiled`)."""
+    count, m = fit.shape
+    scores = np.empty(count)
+    for d in range(count):
+        ridge = RIDGE * np.trace(information[d]) / m + 1e-300
+        solution = solve(information[d] + ridge * np.eye(m), fit[d].copy().reshape(m, 1))[:, 0]
+        scores[d] = max(energy - fit[d].dot(solution), 0.0)
+    return scores
 
 
 class DelayDetector:
@@ -129,8 +148,10 @@ class DelayDetector:
         self.memory = float(memory)
         self.delay = int(delay)
         m = B.shape[1]
+        self._gram = self._Bn.T @ self._Bn
         self.scores = np.zeros(self.max_delay)
         self.energy = 0.0
+        self._unfitted = 0.0  # time since the scores were last computed
         self._information = np.zeros((self.max_delay, m, m))
         self._fit = np.zeros((self.max_delay, m))
         self.scored = False
@@ -139,42 +160,41 @@ class DelayDetector:
         #: calls scored before a delay can be confirmed: 2 m + n equations of n
         self.calls_needed = -(-(2 * m + B.shape[0]) // B.shape[0])
         self._last = np.full(B.shape[0], np.nan)
+        #: the last max_delay + 1 commands recorded, the newest last (zeros before the first)
+        self._commands = np.zeros((self.max_delay + 1, m))
+        self._step, self._forget = 0.0, 1.0
 
-    @property
-    def commands_needed(self) -> int:
-        """How many of the last commands :meth:`observe` reads."""
-        return self.max_delay + 1
+    def record(self, u) -> None:
+        """Take note of the command ``u`` just output (the newest of those y is scored
+        against)."""
+        self._commands[:-1] = self._commands[1:]
+        self._commands[-1] = u
 
-    def observe(self, y, commands, h: float) -> int:
-        """Score y against the last commands; return the delay to pair y with.
+    def observe(self, y, h: float) -> int:
+        """Score y against the commands recorded; return the delay to pair y with.
 
         Parameters
         ----------
         y : array_like (n,)
             The measurement of this call; a non-finite one is skipped (and the next change of
             y is not taken across it).
-        commands : sequence of array_like (m,)
-            The commands output so far, the newest last (at least :attr:`commands_needed`;
-            fewer at the start are taken as zeros before the first).
         h : float
             The step (s).
         """
+        if h != self._step:
+            self._step, self._forget = h, float(np.exp(-h / self.memory))
         z = np.asarray(y, dtype=float) / self.scale
-        self.scored = False
-        if not np.isfinite(z).all():
-            self._last[:] = np.nan
+        self.scored, self.energy = delay_information(
+            self._information, self._fit, self._gram, self._Bn, self._commands, self._last, z,
+            self.energy, self._forget)
+        if not self.scored:
             return self.delay
-        change, self._last = z - self._last, z
-        if not np.isfinite(change).all():
-            return self.delay
-        self.scored = True
         self.calls_scored += 1
-        recent = np.zeros((self.commands_needed, self._Bn.shape[1]))
-        tail = list(commands)[-self.commands_needed:]
-        if tail:
-            recent[self.commands_needed - len(tail):] = tail
-        self.scores, self.energy = delay_scores(self._information, self._fit, self.energy, change,
-                                                self._Bn, recent, float(np.exp(-h / self.memory)))
+        self._unfitted += h
+        if self.confirmed and self._unfitted < self.memory / FITS_PER_MEMORY:
+            return self.delay
+        self._unfitted = 0.0
+        self.scores = delay_scores(self._information, self._fit, self.energy)
         order = np.argsort(self.scores)
         best = int(order[0]) + 1
         rival = self.scores[self.delay - 1] if self.confirmed else self.scores[order[1]]
