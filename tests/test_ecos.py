@@ -30,8 +30,8 @@ from native_hosts import (
 
 from pan_fmu.build import build_all
 from pan_fmu.cosim import simulate
-from pan_fmu.cosim.scenario_systems import pack_scenarios
-from pan_fmu.cosim.ssp import PARAMETER_SET
+from pan_fmu.cosim.scenario_systems import pack_scenarios, scenario_system
+from pan_fmu.cosim.ssp import PARAMETER_SET, pack_ssp
 from pan_fmu.scenarios import SCENARIOS
 
 #: Extra environment of the hosts' processes: none, the FMUs start their Python themselves
@@ -132,15 +132,20 @@ def test_every_component_carries_the_one_parameter_set_ecos_applies(archives, sc
     assert names == [[PARAMETER_SET]] * 4
 
 
-def test_ecos_without_the_parameter_set_runs_on_other_values(runs, tools, archives):
-    """Ecos applies no SSP parameter unless the set is named: the values then differ."""
-    ours = runs["ours", "scalar", False]
+def test_ecos_without_the_parameter_set_runs_on_other_values(tools, archives):
+    """Ecos applies no SSP parameter unless the set is named: the FMUs' start values then
+    hold. An archive whose reference amplitude (1.5) is not the controller FMU's (2) shows it."""
+    fmus = archives["scalar"].parent.parent / "fmus"
+    system = scenario_system("scalar", fmus, "jacobi").with_parameters(
+        {"controller": {"ref_amplitude": 1.5}})
+    variant = pack_ssp(system, tools.folder / "amplitude" / "scalar.ssp")
+    ours = simulate(variant, SCALAR_SHORT, algorithm="jacobi")
     record = ["plant.x", "allocator.u[1]"]
-    run = run_ecos_cli(tools, archives["scalar"], SCALAR_SHORT, SCENARIOS["scalar"]().step,
+    run = run_ecos_cli(tools, variant, SCALAR_SHORT, SCENARIOS["scalar"]().step,
                        parameter_set=None, record=record, env=HOST_ENV,
                        folder=tools.folder / "no_set")
     assert run.returncode == 0, run.stderr[-2000:]
-    assert np.max(np.abs(run.result["plant.x"] - ours["plant.x"])) > 1e-3
+    assert np.max(np.abs(run.result["plant.x"] - ours["plant.x"])) > 0.4
 
 
 # --- the C host over libecosc.so: every bit -------------------------------------------------

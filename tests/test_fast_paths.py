@@ -167,6 +167,8 @@ def test_the_fused_adaptive_step_is_the_parts_step_bit_for_bit(case):
                                        bias_drift=0.5)}
     if case == "vessel-stalls":
         settings["max_steps"] = 1  # PAN stops after one step: the exact LP finishes
+    # y is random here: with the delay to be found, no delay would be confirmed, nothing learnt
+    settings["measurement_delay"] = 1
     fused, parts = _twins(B, umin, umax, **settings)
     statuses = set()
     reach = np.abs(B) @ (np.maximum(np.abs(umin), np.abs(umax)) * np.ones(B.shape[1]))

@@ -52,7 +52,8 @@ def test_examples_load_cite_their_source_and_round_trip():
         assert np.array_equal(again.B, vehicle.B) and again.to_dict() == vehicle.to_dict()
         sizes[vehicle.name] = (vehicle.n, vehicle.m)
     assert sizes == {"Allocator_n1m3": (1, 3), "Allocator_n3m6": (3, 6), "Hexacopter": (4, 6),
-                     "Drillship": (3, 12), "ADMIRE": (3, 4), "HARV": (3, 10)}
+                     "Drillship": (3, 12), "ADMIRE": (3, 4), "HARV": (3, 10),
+                     "Octocopter": (4, 8)}
 
 
 def test_defaults_and_scaled_b():
