@@ -196,7 +196,7 @@ def test_the_bias_is_estimated_with_w_in_either_frame():
             force = d if frame == "body" else rls_rotation(psi).T @ d
             rls.update(u, B @ (w * u) + force, psi=psi, h=0.05)
         assert rls.w == pytest.approx(w, abs=1e-4)
-        assert rls.bias_state == pytest.approx(d, abs=1e-4)
+        assert rls.bias_state == pytest.approx(d, abs=1e-3)  # the mean over the last memory
 
 
 def rls_rotation(psi: float) -> np.ndarray:
@@ -255,3 +255,20 @@ def test_the_octocopter_loop_that_amplified_rounding_holds_its_estimate():
         assert e @ rls.R @ e <= lyapunov * (1 + 1e-9) + 1e-26
         lyapunov = e @ rls.R @ e
     assert np.max(np.abs(allocator.w_hat - 1.0)) < 1e-12
+
+
+def test_a_slow_force_that_follows_the_commands_is_not_taken_for_w():
+    """A positioning loop against a current: the thrust follows the current, d ~ -B u slowly.
+    From the changes of y the estimate keeps w; the force itself is found as the mean."""
+    B = np.array([[1.0, 1.0, 0.0], [0.0, 1.0, 1.0]])
+    rng = np.random.default_rng(6)
+    rls = StabilisedRLS(B, RLSSettings(estimate_bias=True), bounds=(-1.0, 1.0))
+    w = np.array([1.0, 0.6, 1.0])
+    for k in range(3000):
+        t = 0.05 * k
+        slow = 0.5 * np.array([np.sin(0.02 * t), np.cos(0.015 * t), 0.3])
+        u = slow + 0.05 * rng.standard_normal(3)  # the excitation around a slow command
+        d = -B @ slow  # the current the slow command holds against
+        rls.update(u, B @ (w * u) + d, h=0.05)
+    assert rls.w == pytest.approx(w, abs=1e-3)  # what d changes over one step, 2e-4 here
+    assert rls.bias == pytest.approx(d, abs=0.02)

@@ -128,13 +128,12 @@ def project_box(a: np.ndarray, R: np.ndarray, lo: np.ndarray, hi: np.ndarray) ->
 
 
 @jit
-def stabilised_step(theta, R, phi0, Bn, B, u, z, h, memory, r0, lo, hi, stats, jump_sigma,
-                    jump_steps, min_regressor):
+def stabilised_step(theta, R, Bn, B, u, z, h, memory, r0, lo, hi, stats, jump_sigma, jump_steps,
+                    min_regressor):
     """One update of :class:`StabilisedRLS`: ``(theta, R, reset)``; ``stats`` in place.
 
-    ``phi0`` holds the regressor's bias block (none without a bias), ``Bn`` the scaled B,
-    ``z`` the scaled y; ``stats`` the noise level, the cumulative sum, the informative calls,
-    the time since the last reset and whether a reset is armed. A u with
+    ``Bn`` is the scaled B, ``z`` the scaled y; ``stats`` the noise level, the cumulative sum,
+    the informative calls, the time since the last reset and whether a reset is armed. A u with
     ``||B diag(u)||_F <= min_regressor``, or a y whose prediction error overflows, changes
     nothing. Compiled with the kernels
     (:mod:`pan_fmu.compiled`).
@@ -142,9 +141,8 @@ def stabilised_step(theta, R, phi0, Bn, B, u, z, h, memory, r0, lo, hi, stats, j
     drive = (B * u).ravel()
     if np.sqrt(drive.dot(drive)) <= min_regressor:
         return theta, R, False
-    n, m = Bn.shape
-    phi = phi0.copy()
-    phi[:, :m] = Bn * u
+    n = Bn.shape[0]
+    phi = Bn * u
     error = z - matvec(phi, theta)
     q = error.dot(error) / n
     if not np.isfinite(q):  # a y beyond any force the actuators make: not a measurement
@@ -180,8 +178,16 @@ def stabilised_step(theta, R, phi0, Bn, B, u, z, h, memory, r0, lo, hi, stats, j
 
 
 class StabilisedRLS:
-    """RLS of w (and of a bias d) with stabilised forgetting over ``memory`` seconds (see the
-    module docstring): the default estimator, ``RLSSettings(estimator="stabilised")``.
+    """RLS of w with stabilised forgetting over ``memory`` seconds (see the module docstring):
+    the default estimator, ``RLSSettings(estimator="stabilised")``.
+
+    With ``estimate_bias`` y carries a slowly varying force d the actuators do not make,
+    y = B diag(u) w + d (the vessel's current): w is then learnt from the *changes* of y and u
+    between calls, y_k - y_(k-1) = B diag(u_k - u_(k-1)) w + (d_k - d_(k-1)), in which d all but
+    cancels, so d cannot be traded against w when the commands are as slow as d; d itself is
+    the mean of y - B diag(u) w_hat over the memory (in the earth frame of a planar vehicle with
+    ``bias_frame = "earth"``, turned by the heading psi). The guarantees of the module docstring
+    hold for the changes as they do for y.
 
     Parameters
     ----------
@@ -197,9 +203,9 @@ class StabilisedRLS:
 
     Attributes
     ----------
-    theta : ndarray
-        ``[w, d / max(c)]``, the estimate.
-    R : ndarray
+    theta : ndarray (m,)
+        The estimate of w.
+    R : ndarray (m, m)
         Its information matrix (the inverse of P).
     resets : int
         Covariance resets so far.
@@ -216,36 +222,29 @@ class StabilisedRLS:
         umin, umax = (-1.0, 1.0) if bounds is None else bounds
         self.scale = channel_scale(B, umin, umax)
         self._Bn = B / self.scale[:, None]
-        self.bias_scale = float(np.max(self.scale))
-        w = np.ones(self.m) if w0 is None else check_effectiveness("w0", w0, self.m)
-        self.size = self.m + (self.n if s.estimate_bias else 0)
+        self.differenced = bool(s.estimate_bias)
         self.earth = s.bias_frame == "earth"
-        if self.earth and (self.n != 3 or self.size == self.m):
+        if self.earth and (self.n != 3 or not self.differenced):
             raise ValueError(f"bias_frame 'earth' needs y = (surge, sway, yaw), n = 3, and a bias "
                              f"(estimate_bias); got n = {self.n}, estimate_bias {s.estimate_bias}")
         self._turn = np.eye(self.n)  # J(psi)^T at the last heading: body from the bias frame
-        self.theta = np.concatenate([w, np.zeros(self.size - self.m)])
+        self.theta = (np.ones(self.m) if w0 is None
+                      else check_effectiveness("w0", w0, self.m).astype(float))
         self._r0 = 1.0 / s.p_limit
-        self.R = self._r0 * np.eye(self.size)
+        self.R = self._r0 * np.eye(self.m)
         self.stats = np.array([0.0, 0.0, 0.0, 0.0, 1.0])
         self.resets = 0
         self._no_positions = np.zeros(self.m)
         self._no_positions.flags.writeable = False
-        self._phi = np.zeros((self.n, self.size))
-        self._set_bias_block()
-        bias = np.full(self.size - self.m, np.inf)
-        self._lo = np.concatenate([np.zeros(self.m), -bias])
-        self._hi = np.concatenate([np.ones(self.m), bias])
-
-    def _set_bias_block(self) -> None:
-        """The regressor's bias block: diag(c)^-1 J(psi)^T max(c) (J = I in the body frame)."""
-        self._phi[:, self.m:] = (self._turn * (self.bias_scale / self.scale[:, None]))[
-            :, : self.size - self.m]
+        self._lo, self._hi = np.zeros(self.m), np.ones(self.m)
+        #: the last call's scaled y and command, for the changes (NaN: none yet, or a gap)
+        self._last_z, self._last_u = np.full(self.n, np.nan), np.zeros(self.m)
+        self._bias_state = np.zeros(self.n)  # d, or d_e in the earth frame, units of y
 
     @property
     def w(self) -> np.ndarray:
         """The effectiveness estimate w_hat (m,), in [0, 1]."""
-        return self.theta[: self.m].copy()
+        return self.theta.copy()
 
     @property
     def P(self) -> np.ndarray:
@@ -259,11 +258,9 @@ class StabilisedRLS:
 
     @property
     def bias_state(self) -> np.ndarray:
-        """The estimated random walk (n,), units of y: d, or d_e in the earth frame (zero
+        """The estimated slow force (n,), units of y: d, or d_e in the earth frame (zero
         without ``estimate_bias``)."""
-        d = np.zeros(self.n)
-        d[: self.size - self.m] = self.theta[self.m:] * self.bias_scale
-        return d
+        return self._bias_state.copy()
 
     @property
     def to_body(self) -> np.ndarray:
@@ -273,15 +270,15 @@ class StabilisedRLS:
     @property
     def bias(self) -> np.ndarray:
         """The estimate of d (n,), the force in y at the last heading, units of y."""
-        return self._turn @ self.bias_state if self.earth else self.bias_state
+        return self._turn @ self._bias_state if self.earth else self.bias_state
 
     def predict(self, u) -> np.ndarray:
         """The force (n,) the estimate expects from the command u: B diag(u) w_hat + d_hat."""
-        return self.B @ (np.asarray(u, dtype=float) * self.theta[: self.m]) + self.bias
+        return self.B @ (np.asarray(u, dtype=float) * self.theta) + self.bias
 
     def reset_covariance(self) -> None:
         """Reset P to p_limit I (the estimate is kept)."""
-        self.R = self._r0 * np.eye(self.size)
+        self.R = self._r0 * np.eye(self.m)
         self.stats[_CUSUM] = 0.0
         self.resets += 1
 
@@ -290,25 +287,44 @@ class StabilisedRLS:
         the new estimate of w.
 
         ``psi`` is the heading (rad) y was measured at, needed in the earth frame. A non-finite
-        ``u``, ``y`` or ``psi``, or a u with ||B diag(u)|| <= ``min_regressor``, is skipped
-        (the estimate is kept). The arithmetic is :func:`stabilised_step`.
+        ``u``, ``y`` or ``psi``, or a u with ||B diag(u)|| <= ``min_regressor`` (of the change of
+        u with ``estimate_bias``), is skipped (the estimate is kept). The arithmetic is
+        :func:`stabilised_step`.
         """
         u = np.ascontiguousarray(u, dtype=float).reshape(self.m)
         y = np.ascontiguousarray(y, dtype=float).reshape(self.n)
         z = y / self.scale
         if not (all_finite(u) and all_finite(z)):
+            self._last_z[:] = np.nan
             return self.w
         if self.earth:
             if psi is None:
                 raise ValueError("psi: the heading is needed with bias_frame 'earth'")
             if not np.isfinite(psi):
+                self._last_z[:] = np.nan
                 return self.w
             self._turn = rotation(float(psi)).T
-            self._set_bias_block()
+        if self.differenced:
+            change_u, change_z = u - self._last_u, z - self._last_z
+            self._last_u, self._last_z = u, z
+            if not all_finite(change_z):
+                return self.w
+            self._learn(change_u, change_z, h)
+            self._follow_bias(u, y, h)
+        else:
+            self._learn(u, z, h)
+        return self.w
+
+    def _learn(self, u: np.ndarray, z: np.ndarray, h: float) -> None:
         s = self.settings
         self.theta, self.R, reset = stabilised_step(
-            self.theta, self.R, self._phi, self._Bn, self.B, u, z, float(h),
+            self.theta, self.R, self._Bn, self.B, u, z, float(h),
             float(s.memory), self._r0, self._lo, self._hi, self.stats, float(s.jump_sigma),
             int(s.jump_steps), float(s.min_regressor))
         self.resets += reset
-        return self.w
+
+    def _follow_bias(self, u: np.ndarray, y: np.ndarray, h: float) -> None:
+        """d <- the mean over the memory of y - B diag(u) w_hat (in the bias frame)."""
+        forget = np.exp(-h / self.settings.memory)
+        residual = self._turn.T @ (y - self.B @ (u * self.theta))
+        self._bias_state = forget * self._bias_state + (1.0 - forget) * residual

@@ -4,14 +4,16 @@ The FMUs of ``models/`` take the fault schedule of the plant as a fixed-size tab
 (:mod:`pan_fmu.fmi.slave_tables`: ``fault_count``, ``fault_time[k]``, ``fault_w[k,j]``,
 ``fault_stuck[k,j]``, ``fault_value[k,j]``), the vessel's reference as ``ref_count``,
 ``ref_time[k]``, ``ref_eta[k,i]``, the scalar reference as ``ref_amplitude`` and ``ref_period``,
-the current's seed as the plant's ``seed``, and the allocation method, the estimator switches and
-the pairing of y with u that the master's algorithm implies as the allocator's ``method``,
-``adaptive``, ``rls_estimator``, ``rls_bias_frame``, ``excitation`` and ``measurement_delay``.
+the current's seed as the plant's ``seed``, and the allocation method, the estimator and its
+settings and the pairing of y with u that the master's algorithm implies as the allocator's
+``method``, ``adaptive``, ``rls_*`` (every field of the scenario's ``RLSSettings``: another
+estimator brings its own settings), ``excitation`` and ``measurement_delay``.
 Rows of a table beyond its count keep the archive's values: the FMU ignores them.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
@@ -76,8 +78,8 @@ def run_parameters(scenario: Any, allocator: str, algorithm: str) -> ParameterVa
     values: ParameterValues = {
         "plant": fault_table(scenario.faults),
         "allocator": {"method": allocator, "adaptive": bool(scenario.adaptive),
-                      "rls_estimator": scenario.rls.estimator,
-                      "rls_bias_frame": scenario.rls.bias_frame,
+                      **{f"rls_{f.name}": getattr(scenario.rls, f.name)
+                         for f in dataclasses.fields(scenario.rls)},
                       "excitation": float(scenario.excitation),
                       "measurement_delay": MEASUREMENT_DELAY[algorithm]},
     }
