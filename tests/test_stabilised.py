@@ -271,4 +271,4 @@ def test_a_slow_force_that_follows_the_commands_is_not_taken_for_w():
         d = -B @ slow  # the current the slow command holds against
         rls.update(u, B @ (w * u) + d, h=0.05)
     assert rls.w == pytest.approx(w, abs=1e-3)  # what d changes over one step, 2e-4 here
-    assert rls.bias == pytest.approx(d, abs=0.02)
+    assert rls.bias == pytest.approx(d, abs=0.1)  # a mean over 5 s lags a moving d: 0.08
