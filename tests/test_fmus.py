@@ -305,6 +305,7 @@ def test_simulate_fmu_with_csv_inputs(fmus, tmp_path):
     ("Allocator_n3m6", 0.2785, {"method": "pan", "excitation": 0.05}),
     ("Allocator_n3m6", 0.2785, {"method": "pan", "rls_estimator": "stuck"}),
     ("Allocator_n3m6", 0.2785, {"rls_estimator": "stuck", "rls_bias_frame": "earth"}),
+    ("Allocator_n3m6", 0.2785, {"rls_estimator": "stabilised", "measurement_delay": 0}),
     ("SupplyVessel", 0.2785, {"seed": 3}),
     ("ScalarPlant", 0.1, {"x0": 1.0}),
 ])
@@ -426,6 +427,23 @@ def test_bad_parameter_is_fmi2error_naming_it(fmus, name, parameter, value, name
     assert errors and named in errors[0], fmu.log
     with pytest.raises(FMICallException, match="status 3"):
         fmu.fmu.doStep(0.0, 0.1)
+    fmu.close()
+
+
+def test_rls_estimator_alone_switches_the_estimator_and_a_setting_it_ignores_is_refused(fmus):
+    """The paper's vessel allocator carries the paper's tuning as start values: rls_estimator
+    = stabilised alone switches to the default estimator (the paper's settings, at their start
+    values, are set aside); a paper setting changed with it would have no effect: refused."""
+    fmu = Instance(fmus["Allocator_n3m6"])
+    fmu.start(rls_estimator="stabilised")
+    fmu.step(0.0, 0.2785, v=[0.001, 0.0, 0.0], y=[0.0, 0.0, 0.0])
+    assert last_status(fmu, "fmi2DoStep") == "OK"
+    fmu.close()
+    fmu = Instance(fmus["Allocator_n3m6"])
+    with pytest.raises(FMICallException, match="status 3"):
+        fmu.start(rls_estimator="stabilised", rls_forgetting=0.9)
+    errors = [message for status, message in fmu.log if status == FMI_ERROR]
+    assert "rls_forgetting is a setting of the paper and stuck estimators" in errors[0]
     fmu.close()
 
 

@@ -45,7 +45,7 @@ from pan_fmu.plants.faults import check_effectiveness
 from pan_fmu.plants.vessel import rotation
 
 __all__ = ["ESTIMATORS", "BIAS_FRAMES", "RLSSettings", "EffectivenessRLS",
-           "NullSpaceExcitation", "channel_scale", "max_step_in_box"]
+           "NullSpaceExcitation", "channel_scale", "max_step_in_box", "not_read_by"]
 
 #: the estimators :class:`RLSSettings` can select: the default, RLS of w with forgetting over a
 #: time span and stabilised covariance (:class:`pan_fmu.adaptation.stabilised.StabilisedRLS`);
@@ -59,6 +59,17 @@ BIAS_FRAMES = ("body", "earth")
 #: stuck estimator built on it) reads; the others are read by every estimator
 STABILISED_ONLY = ("memory", "p_limit", "jump_sigma")
 PAPER_ONLY = ("forgetting", "p0", "p_min", "p_max", "jump_threshold", "jump_floor", "bias_drift")
+
+
+def not_read_by(estimator: str) -> tuple[str, ...]:
+    """The settings the estimator ``estimator`` does not read.
+
+    Examples
+    --------
+    >>> not_read_by("paper")
+    ('memory', 'p_limit', 'jump_sigma')
+    """
+    return PAPER_ONLY if estimator == "stabilised" else STABILISED_ONLY
 
 
 @dataclass(frozen=True)
@@ -193,9 +204,8 @@ class RLSSettings:
         >>> stabilised.forgetting, stabilised.estimate_bias
         (0.98, True)
         """
-        foreign = PAPER_ONLY if estimator == "stabilised" else ()
-        if self.estimator == "stabilised" and estimator != "stabilised":
-            foreign = STABILISED_ONLY
+        foreign = not_read_by(estimator) if (estimator == "stabilised") != (
+            self.estimator == "stabilised") else ()
         kept = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
                 if f.name not in foreign}
         return RLSSettings(**{**kept, **_defaults(foreign), "estimator": estimator, **changes})
@@ -203,8 +213,7 @@ class RLSSettings:
     def _check_foreign(self) -> None:
         """A setting the chosen estimator does not read must keep its default."""
         stabilised = self.estimator == "stabilised"
-        foreign = PAPER_ONLY if stabilised else STABILISED_ONLY
-        for name in foreign:
+        for name in not_read_by(self.estimator):
             if getattr(self, name) != _DEFAULTS[name]:
                 if stabilised:
                     raise ValueError(

@@ -34,7 +34,7 @@ from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
 from pan_fmu.adaptation.adaptive import MAX_DELAY
-from pan_fmu.adaptation.estimation import RLSSettings
+from pan_fmu.adaptation.estimation import RLSSettings, not_read_by
 from pan_fmu.adaptation.measurement import GuardedAllocator
 from pan_fmu.allocation import ALLOCATORS
 from pan_fmu.fmi.slave import BlockSlave
@@ -181,13 +181,23 @@ class AllocatorSlave(BlockSlave):
         if p["method"] not in ALLOCATORS:
             raise ValueError(f"method must be one of {sorted(ALLOCATORS)}, got {p['method']!r}")
         rates = {"rate_max": p["rate_limit"], "dt": p["rate_step"]} if "rate_limit" in p else {}
-        rls = rls_settings({f.name: p[f"rls_{f.name}"] for f in dataclasses.fields(RLSSettings)},
-                           "rls_")
+        rls = rls_settings(self._rls_values(p), "rls_")
         return GuardedAllocator(
             p["B"], p["umin"], p["umax"], method=p["method"], adaptive=p["adaptive"], rls=rls,
             excitation=p["excitation"], excitation_period=p["excitation_period"],
             measurement_delay=_delay_setting(p["measurement_delay"]), w0=p["w0"], **rates,
         )
+
+    def _rls_values(self, p) -> dict:
+        """The ``rls_*`` parameters as settings of the estimator ``rls_estimator`` names: a
+        setting it does not read is left out while it holds its start value (so that
+        ``rls_estimator`` alone switches the estimator), and refused if it was changed."""
+        values = {f.name: p[f"rls_{f.name}"] for f in dataclasses.fields(RLSSettings)}
+        start = self.vehicle.rls
+        for name in not_read_by(str(values["estimator"])):
+            if values[name] == getattr(start, name):
+                del values[name]
+        return values
 
     def _stepped(self) -> None:
         """Log what the block noted about y during its step (see GuardedAllocator)."""
