@@ -169,3 +169,18 @@ def test_campaign_metrics_of_a_faulty_run_need_its_twin():
     scenario = ScalarScenario().replace(stop_time=200.0)
     with pytest.raises(ValueError, match="twin"):
         run_metrics(_scalar_run(scenario, 200.0), scenario, metric_names("scalar"))
+
+
+def test_summarize_takes_the_deviation_tolerance_for_deviation_back_not_the_recovery_one():
+    """The vessel's two tolerances differ (deviation 0.02, recovery 0.15): a run whose
+    deviation from its twin decays from 0.3 at the fault (180 s) by 0.01 per second is back
+    within 0.02 after 28 s, within 0.15 after 15 s; "deviation back" must say 28."""
+    scenario = ScalarScenario().replace(stop_time=250.0, deviation_tol=0.02, recovery_tol=0.15)
+    twin = _scalar_run(scenario, 250.0)
+    result = twin.copy()
+    after = np.clip(result["time"] - 180.0, 0.0, None)
+    result["plant.x"] += np.where(result["time"] >= 180.0, np.maximum(0.3 - 0.01 * after, 0.0),
+                                  0.0)
+    summary = summarize(result, scenario, twin=twin)
+    assert summary["deviation back 1 (s)"] == pytest.approx(28.1)
+    assert summary["deviation peak 1"] == pytest.approx(0.3)
