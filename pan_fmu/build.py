@@ -22,10 +22,10 @@ from pathlib import Path
 import pythonfmu
 
 from pan_fmu.fmi.build import (
-    FRONT_SOURCE,
     PACKAGE_DIR,
     build_fmu,
     compile_front,
+    front_sources,
     package_files,
     python_record,
 )
@@ -53,7 +53,7 @@ def paper_vehicles() -> list[Path]:
 def _digest(source: Path) -> str:
     """Digest of everything an FMU is built from (its script or vehicle file, and the rest)."""
     sha = hashlib.sha256((pythonfmu.__version__ + python_record()).encode())
-    for path in [source, FRONT_SOURCE, *package_files()]:
+    for path in [source, *front_sources(), *package_files()]:
         sha.update(path.relative_to(ROOT).as_posix().encode())
         sha.update(path.read_bytes())
     return sha.hexdigest()

@@ -5,12 +5,11 @@ A slave script holds one PythonFMU ``Fmi2Slave`` (a :class:`pan_fmu.fmi.slave.Bl
 resources (so the FMU needs only NumPy and SciPy in its Python), with FMU state get/set and
 serialisation declared, and with a record of the Python that built it
 (``resources/pan_fmu_python.txt``: executable, libpython, version). It then installs the native
-front ``front.c`` (compiled with the system C compiler) as the FMU's Linux binary, PythonFMU's own
-binary beside it, adds the compiled kernels' numba cache to the FMU's copy of the package
-(:func:`kernel_cache`, :mod:`pan_fmu.compiled`), and checks the result with
-``fmpy.validation.validate_fmu``. The front starts
-the recorded Python in a host process that has none (``PAN_FMU_PYTHON`` names another one; see
-the front's source and docs/hosts.md).
+front (the C files of ``front/``, compiled with the system C compiler) as the FMU's Linux binary,
+PythonFMU's own binary beside it, adds the compiled kernels' numba cache to the FMU's copy of the
+package (:func:`kernel_cache`, :mod:`pan_fmu.compiled`), and checks the result with
+``fmpy.validation.validate_fmu``. The front starts the recorded Python in a host process that
+has none (``PAN_FMU_PYTHON`` names another one; see the front's source and docs/hosts.md).
 
 :mod:`pan_fmu.build` builds every FMU of the project with it (``pan-fmu build``).
 """
@@ -32,12 +31,13 @@ from pythonfmu.builder import FmuBuilder
 
 from pan_fmu import compiled
 
-__all__ = ["build_fmu", "compile_front", "kernel_cache", "package_files", "PACKAGE_DIR",
-           "FRONT_SOURCE"]
+__all__ = ["build_fmu", "compile_front", "front_sources", "kernel_cache", "package_files",
+           "PACKAGE_DIR", "FRONT_DIR"]
 
 #: the ``pan_fmu`` package, whose Python sources travel in every FMU's resources
 PACKAGE_DIR = Path(__file__).resolve().parent.parent
-FRONT_SOURCE = Path(__file__).resolve().parent / "front.c"
+#: the native front's C files and headers (``fmi2.c`` holds the FMI functions)
+FRONT_DIR = Path(__file__).resolve().parent / "front"
 #: name under which PythonFMU's own binary is shipped beside the front
 INNER_BINARY = "pythonfmu-export.so"
 #: the record of the building Python in the FMU's resources, read by the front
@@ -47,6 +47,11 @@ PYTHON_RECORD = "pan_fmu_python.txt"
 def package_files() -> list[Path]:
     """The Python sources of ``pan_fmu`` that an FMU carries, in a stable order."""
     return sorted(PACKAGE_DIR.rglob("*.py"))
+
+
+def front_sources() -> list[Path]:
+    """The native front's C files and headers, in a stable order."""
+    return sorted(path for path in FRONT_DIR.iterdir() if path.suffix in (".c", ".h"))
 
 
 def kernel_cache() -> list[Path]:
@@ -121,15 +126,17 @@ def compile_front(dest: Path) -> Path | None:
     output = dest / "front.so"
     headers = Path(fmpy.__file__).parent / "c-code"
     names = [f'-DINNER_NAME="{INNER_BINARY}"', f'-DPYTHON_RECORD="{PYTHON_RECORD}"']
-    # -ffp-contract=off: no fused multiply-add, so the front's time grid is Python's to the bit
-    command = ["cc", "-shared", "-fPIC", "-O2", "-ffp-contract=off", "-Wall",
-               "-Wno-format-truncation", f"-I{headers}",
-               *names, str(FRONT_SOURCE), "-o", str(output), "-ldl", "-lpthread", "-lm"]
+    sources = [str(path) for path in front_sources() if path.suffix == ".c"]
+    # -ffp-contract=off: no fused multiply-add, so the front's time grid is Python's to the bit;
+    # -fvisibility=hidden: the binary exports the FMI functions only
+    command = ["cc", "-shared", "-fPIC", "-O2", "-ffp-contract=off", "-fvisibility=hidden",
+               "-Wall", "-Wno-format-truncation", f"-I{headers}",
+               *names, *sources, "-o", str(output), "-ldl", "-lpthread", "-lm"]
     try:
         subprocess.run(command, check=True, capture_output=True, text=True)
     except (OSError, subprocess.CalledProcessError) as exc:
         detail = getattr(exc, "stderr", "") or exc
-        warnings.warn(f"cannot compile {FRONT_SOURCE.name} ({detail}); the FMUs keep "
+        warnings.warn(f"cannot compile the front in {FRONT_DIR} ({detail}); the FMUs keep "
                       "PythonFMU's binary alone (errors become fmi2Fatal)", stacklevel=2)
         return None
     return output

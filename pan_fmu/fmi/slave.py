@@ -12,8 +12,8 @@ observer, controller, allocator). :class:`BlockSlave` gives it
   value depends on;
 * parameter validation at ``exit_initialization_mode``: the block is built from the parameters,
   and a ``ValueError`` (wrong size, umin > umax, NaN, a forgetting factor outside (0, 1], ...)
-  becomes an error log naming the parameter. The FMU's binary front (``front.c``) turns an
-  error or warning logged during a call into that call's fmi2Error or fmi2Warning;
+  becomes an error log naming the parameter. The FMU's binary front (``pan_fmu/fmi/front/``)
+  turns an error or warning logged during a call into that call's fmi2Error or fmi2Warning;
 * safe steps: NaN or Inf inputs are replaced by the last finite value of that input (or handed to
   a block that reports them itself), with a warning naming the input and the time; a block that
   fails gives an error status, never an exception into the host (PythonFMU turns any Python
@@ -477,7 +477,7 @@ class BlockSlave(Fmi2Slave):
 
     # --- the step as the native front makes it -----------------------------------------------
     #
-    # The front (pan_fmu/fmi/front.c) answers fmi2DoStep with these, so that the checks of a
+    # The front (pan_fmu/fmi/front/step.c) answers fmi2DoStep with these, so that the checks of a
     # step run in C: it puts (t, h) on the grid as _on_grid does, and checks that every input
     # element is finite; then front_step steps the block on plain copies of the inputs, and
     # the front checks the outputs and writes them in place when every element is finite and

@@ -1,0 +1,290 @@
+/*
+ * python.c: Python in any host. PythonFMU's Linux binary is not linked to libpython: it runs
+ * only in a process that already has Python. When the host process has none, the front starts
+ * one before loading PythonFMU's binary: it loads the libpython of the Python that built the FMU
+ * (or the one named by PAN_FMU_PYTHON) with RTLD_GLOBAL, checks its version against the one the
+ * FMU was built with, sets that Python's executable as the program name (so Python's own
+ * start-up reads its pyvenv.cfg and uses that environment's site-packages), ignores the host's
+ * PYTHON* variables, reads paths as UTF-8 whatever the locale, initialises Python without
+ * installing signal handlers in the host, checks that sys.prefix is the environment asked for
+ * and that NumPy and SciPy import, and releases the GIL. PythonFMU then finds a running
+ * interpreter and never finalises it. In a Python host nothing of this happens. Search order and
+ * messages: see python_bootstrap().
+ */
+
+#define _GNU_SOURCE
+#include "python.h"
+
+#include <dlfcn.h>
+#include <limits.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "paths.h"
+
+/* PYTHON_RECORD (the record of the Python the FMU was built with, in resources/) is given by
+ * pan_fmu.fmi.build, which writes it */
+#ifndef PYTHON_RECORD
+#error "compile with -DPYTHON_RECORD=... (pan_fmu.fmi.build.compile_front)"
+#endif
+
+typedef struct {
+    char executable[PATH_MAX];  /* the Python whose environment the FMU uses */
+    char origin[64];            /* where that choice came from, for messages */
+    char prefix[PATH_MAX];      /* the sys.prefix it must get: a venv folder or an installation */
+    char version[16];           /* major.minor the FMU was built with */
+    char libpython[PATH_MAX];   /* the library that was loaded */
+} PythonChoice;
+
+static int python_api(void* library, PythonAPI* api)
+{
+#define RESOLVE(field, name) \
+    if ((*(void**)&api->field = dlsym(library, name)) == NULL) return 0
+    RESOLVE(IsInitialized, "Py_IsInitialized");
+    RESOLVE(GetVersion, "Py_GetVersion");
+    RESOLVE(DecodeLocale, "Py_DecodeLocale");
+    RESOLVE(SetProgramName, "Py_SetProgramName");
+    RESOLVE(InitializeEx, "Py_InitializeEx");
+    RESOLVE(SaveThread, "PyEval_SaveThread");
+    RESOLVE(ImportModule, "PyImport_ImportModule");
+    RESOLVE(SysGetObject, "PySys_GetObject");
+    RESOLVE(AsUTF8, "PyUnicode_AsUTF8");
+    RESOLVE(Fetch, "PyErr_Fetch");
+    RESOLVE(Str, "PyObject_Str");
+    RESOLVE(DecRef, "Py_DecRef");
+    RESOLVE(IgnoreEnvironment, "Py_IgnoreEnvironmentFlag");
+    RESOLVE(UTF8Mode, "Py_UTF8Mode");
+    RESOLVE(GILEnsure, "PyGILState_Ensure");
+    RESOLVE(GILRelease, "PyGILState_Release");
+    RESOLVE(DictItem, "PyDict_GetItemString");
+    RESOLVE(Attribute, "PyObject_GetAttrString");
+    RESOLVE(CallObject, "PyObject_CallObject");
+    RESOLVE(Call2, "PyObject_CallFunctionObjArgs");
+    RESOLVE(AsBytes, "PyBytes_AsStringAndSize");
+    RESOLVE(TupleItem, "PyTuple_GetItem");
+    RESOLVE(TupleSize, "PyTuple_Size");
+    RESOLVE(ListSize, "PyList_Size");
+    RESOLVE(ListItem, "PyList_GetItem");
+    RESOLVE(AsLong, "PyLong_AsLong");
+    RESOLVE(Float, "PyFloat_FromDouble");
+    RESOLVE(IncRef, "Py_IncRef");
+    RESOLVE(Clear, "PyErr_Clear");
+    RESOLVE(Occurred, "PyErr_Occurred");
+    RESOLVE(GetAttr, "PyObject_GetAttr");
+    RESOLVE(AsLongLong, "PyLong_AsLongLong");
+    RESOLVE(AsDouble, "PyFloat_AsDouble");
+    RESOLVE(GetBuffer, "PyObject_GetBuffer");
+    RESOLVE(ReleaseBuffer, "PyBuffer_Release");
+    RESOLVE(None, "_Py_NoneStruct");
+    RESOLVE(FloatType, "PyFloat_Type");
+    RESOLVE(LongType, "PyLong_Type");
+#undef RESOLVE
+    return 1;
+}
+
+/* Choose the Python: PAN_FMU_PYTHON (an executable, or a venv or installation folder), else the
+ * one recorded at build time. Fills executable, origin, prefix. */
+static int choose_python(const char* resources, PythonChoice* py, char* error, size_t size)
+{
+    char record[PATH_MAX + 32];
+    snprintf(record, sizeof(record), "%s/%s", resources, PYTHON_RECORD);
+    if (!read_record(record, "version", py->version, sizeof(py->version))) {
+        snprintf(error, size, "cannot read the Python version from %s", record);
+        return 0;
+    }
+    const char* named = getenv("PAN_FMU_PYTHON");
+    if (named != NULL && named[0] != '\0') {
+        snprintf(py->origin, sizeof(py->origin), "PAN_FMU_PYTHON");
+        if (is_dir(named)) {
+            snprintf(py->executable, sizeof(py->executable), "%s/bin/python%s", named,
+                     py->version);
+            if (!is_file(py->executable))
+                snprintf(py->executable, sizeof(py->executable), "%s/bin/python3", named);
+        } else {
+            snprintf(py->executable, sizeof(py->executable), "%s", named);
+        }
+    } else {
+        snprintf(py->origin, sizeof(py->origin), "the build record %s", PYTHON_RECORD);
+        if (!read_record(record, "executable", py->executable, sizeof(py->executable))) {
+            snprintf(error, size, "cannot read the Python executable from %s", record);
+            return 0;
+        }
+    }
+    if (!is_file(py->executable) || access(py->executable, X_OK) != 0) {
+        snprintf(error, size,
+                 "Python %s (from %s) does not exist or is not executable; set PAN_FMU_PYTHON "
+                 "to a Python %s executable or environment that has NumPy and SciPy",
+                 py->executable, py->origin, py->version);
+        return 0;
+    }
+    /* a virtual environment: <prefix>/bin/python with <prefix>/pyvenv.cfg */
+    char bin[PATH_MAX], top[PATH_MAX], cfg[PATH_MAX + 16];
+    parent_of(py->executable, bin, sizeof(bin));
+    parent_of(bin, top, sizeof(top));
+    snprintf(cfg, sizeof(cfg), "%s/pyvenv.cfg", top);
+    if (!is_file(cfg)) { /* an installation: the prefix of the real executable */
+        char real[PATH_MAX];
+        if (realpath(py->executable, real) == NULL) snprintf(real, sizeof(real), "%s", py->executable);
+        parent_of(real, bin, sizeof(bin));
+        parent_of(bin, top, sizeof(top));
+    }
+    if (realpath(top, py->prefix) == NULL) snprintf(py->prefix, sizeof(py->prefix), "%s", top);
+    return 1;
+}
+
+/* The base installation of the chosen Python: pyvenv.cfg's home/.., else its own prefix. */
+static void base_prefix(const PythonChoice* py, char* out, size_t size)
+{
+    char cfg[PATH_MAX + 16], home[PATH_MAX];
+    snprintf(cfg, sizeof(cfg), "%s/pyvenv.cfg", py->prefix);
+    if (read_record(cfg, "home", home, sizeof(home))) { /* home = <base>/bin */
+        parent_of(home, out, size);
+    } else {
+        snprintf(out, size, "%s", py->prefix);
+    }
+}
+
+/* Load the chosen Python's libpython globally: PAN_FMU_LIBPYTHON, else the recorded library
+ * (when the Python is the recorded one), else <base>/lib[/x86_64-linux-gnu]/libpython<v>.so.1.0 */
+static void* load_libpython(const char* resources, PythonChoice* py, char* error, size_t size)
+{
+    char candidates[4][PATH_MAX];
+    int count = 0;
+    const char* named = getenv("PAN_FMU_LIBPYTHON");
+    if (named != NULL && named[0] != '\0') {
+        snprintf(candidates[count++], PATH_MAX, "%s", named);
+    } else {
+        char record[PATH_MAX + 32], recorded[PATH_MAX], base[PATH_MAX];
+        snprintf(record, sizeof(record), "%s/%s", resources, PYTHON_RECORD);
+        const char* env = getenv("PAN_FMU_PYTHON");
+        if ((env == NULL || env[0] == '\0')
+            && read_record(record, "libpython", recorded, sizeof(recorded)))
+            snprintf(candidates[count++], PATH_MAX, "%s", recorded);
+        base_prefix(py, base, sizeof(base));
+        snprintf(candidates[count++], PATH_MAX, "%s/lib/libpython%s.so.1.0", base, py->version);
+        snprintf(candidates[count++], PATH_MAX, "%s/lib/x86_64-linux-gnu/libpython%s.so.1.0", base,
+                 py->version);
+    }
+    size_t used = (size_t)snprintf(error, size, "no usable libpython%s for %s (from %s); tried:",
+                                   py->version, py->executable, py->origin);
+    for (int i = 0; i < count; ++i) {
+        void* library = is_file(candidates[i]) ? dlopen(candidates[i], RTLD_NOW | RTLD_GLOBAL) : NULL;
+        if (library != NULL) {
+            snprintf(py->libpython, sizeof(py->libpython), "%s", candidates[i]);
+            return library;
+        }
+        if (used < size)
+            used += (size_t)snprintf(error + used, size - used, " %s (%s)", candidates[i],
+                                     is_file(candidates[i]) ? dlerror() : "not found");
+    }
+    if (used < size)
+        snprintf(error + used, size - used, "; set PAN_FMU_LIBPYTHON to the library's path");
+    return NULL;
+}
+
+void exception_text(const PythonAPI* api, char* out, size_t size)
+{
+    void *type = NULL, *value = NULL, *traceback = NULL;
+    api->Fetch(&type, &value, &traceback);
+    void* name = type ? api->Attribute(type, "__name__") : NULL;
+    const char* type_name = name ? api->AsUTF8(name) : NULL;
+    void* text = value ? api->Str(value) : NULL;
+    const char* utf8 = text ? api->AsUTF8(text) : NULL;
+    snprintf(out, size, "%s: %s", type_name ? type_name : "exception", utf8 ? utf8 : "");
+    api->DecRef(name); /* Py_DecRef takes NULL */
+    api->DecRef(text);
+    api->DecRef(type);
+    api->DecRef(value);
+    api->DecRef(traceback);
+    api->Clear(); /* what str() or the name may have raised */
+}
+
+int python_bootstrap(const char* resources, char* error, size_t size)
+{
+    static int state = 0; /* 0 not tried, 1 running, -1 failed */
+    static char failure[MESSAGE_SIZE];
+    if (state == 1) return 1;
+    if (state == -1) {
+        snprintf(error, size, "%s", failure);
+        return 0;
+    }
+    void* running = dlsym(RTLD_DEFAULT, "Py_IsInitialized");
+    if (running != NULL && ((int (*)(void))running)()) {
+        state = 1; /* a Python host: nothing to do */
+        return 1;
+    }
+    PythonChoice py;
+    memset(&py, 0, sizeof(py));
+    PythonAPI api;
+    void* library = NULL;
+    if (!choose_python(resources, &py, failure, sizeof(failure))) goto failed;
+    library = load_libpython(resources, &py, failure, sizeof(failure));
+    if (library == NULL) goto failed;
+    if (!python_api(library, &api)) {
+        snprintf(failure, sizeof(failure), "%s lacks Python's C API (%s)", py.libpython, dlerror());
+        goto failed;
+    }
+    const char* version = api.GetVersion();
+    size_t vlen = strlen(py.version);
+    if (strncmp(version, py.version, vlen) != 0 || version[vlen] != '.') {
+        snprintf(failure, sizeof(failure),
+                 "%s is Python %.20s; this FMU was built for Python %s (set PAN_FMU_PYTHON to a "
+                 "Python %s)", py.libpython, version, py.version, py.version);
+        goto failed;
+    }
+    if (api.IsInitialized()) { /* libpython was loaded but not started by the host */
+        state = 1;
+        return 1;
+    }
+    wchar_t* program = api.DecodeLocale(py.executable, NULL);
+    if (program == NULL) {
+        snprintf(failure, sizeof(failure), "cannot decode the path %s", py.executable);
+        goto failed;
+    }
+    api.SetProgramName(program); /* kept: Python keeps the pointer */
+    *api.IgnoreEnvironment = 1;  /* PYTHONHOME, PYTHONPATH of the host do not redirect it */
+    *api.UTF8Mode = 1;           /* paths are UTF-8 whatever the host's locale (often "C") */
+    api.InitializeEx(0);         /* 0: no signal handlers in the host */
+    char message[MESSAGE_SIZE];
+    void* prefix_object = api.SysGetObject("prefix");
+    const char* prefix = prefix_object ? api.AsUTF8(prefix_object) : NULL;
+    char real[PATH_MAX];
+    if (prefix == NULL || realpath(prefix, real) == NULL || strcmp(real, py.prefix) != 0) {
+        snprintf(failure, sizeof(failure),
+                 "Python started from %s (from %s) has sys.prefix %s, not %s: its environment "
+                 "was not found", py.executable, py.origin, prefix ? prefix : "?", py.prefix);
+        api.SaveThread();
+        goto failed;
+    }
+    const char* needed[] = {"numpy", "scipy"};
+    for (int i = 0; i < 2; ++i) {
+        void* module = api.ImportModule(needed[i]);
+        if (module == NULL) {
+            exception_text(&api, message, sizeof(message));
+            snprintf(failure, sizeof(failure),
+                     "Python %s (sys.prefix %s, from %s) cannot import %s: %s", py.executable,
+                     py.prefix, py.origin, needed[i], message);
+            api.SaveThread();
+            goto failed;
+        }
+        api.DecRef(module);
+    }
+    api.SaveThread(); /* release the GIL: PythonFMU takes it for every call */
+    state = 1;
+    return 1;
+failed:
+    /* libpython, if loaded (or started), stays: unloading a library that ran code is unsafe */
+    state = -1;
+    snprintf(error, size, "%s", failure);
+    return 0;
+}
+
+const PythonAPI* running_python(void)
+{
+    static PythonAPI api;
+    static int resolved = 0; /* 1 resolved, -1 not all of it found */
+    if (resolved == 0) resolved = python_api(RTLD_DEFAULT, &api) ? 1 : -1;
+    return resolved == 1 && api.IsInitialized() ? &api : NULL;
+}
