@@ -40,8 +40,8 @@ EMPTY_ENV = {"PATH": "/usr/bin:/bin"}
 def compile_host(binary: Path) -> Path:
     """Compile the C host against FMPy's FMI 2.0 headers."""
     headers = Path(fmpy.__file__).parent / "c-code"
-    subprocess.run(["cc", "-O2", "-Wall", f"-I{headers}", str(HOST_SOURCE), "-o", str(binary),
-                    "-ldl"], check=True)
+    subprocess.run(["cc", "-O2", "-Wall", "-pthread", f"-I{headers}", str(HOST_SOURCE), "-o",
+                    str(binary), "-ldl"], check=True)
     return binary
 
 
@@ -145,6 +145,34 @@ def test_the_c_host_exits_0_run_after_run(host, runs, tmp_path):
     specs = [run.spec(tmp_path / f"{name}.txt", steps=5) for name, run in runs.items()]
     statuses = [run_host(host, specs).returncode for _ in range(20)]
     assert statuses == [0] * 20
+
+
+#: runs of the C host per number of FMUs started at once
+CONCURRENT_RUNS = 50
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("count", [2, 4, 8])
+def test_different_fmus_started_at_once_from_threads(host, runs, tmp_path, count):
+    """``count`` different FMUs, each in a thread of its own, their first fmi2Instantiate at the
+    same instant (a barrier in the host), as a parallel master starts its slaves: one of them
+    starts Python for the process, the others wait for it; 50 runs of 50 exit 0 with FMPy's
+    numbers. (Each FMU's binary has statics of its own, so the start-up must be serialised by
+    something no binary owns.)"""
+    steps = 3
+    names = list(runs)[:count]
+    specs = [runs[name].spec(tmp_path / f"{name}.txt", steps=steps) for name in names]
+    references = {name: runs[name].fmpy()[:steps] for name in names}
+    failed = []
+    for attempt in range(CONCURRENT_RUNS):
+        done = run_host(host, specs, "--threads")
+        if done.returncode != 0:
+            failed.append((attempt, done.returncode, done.stderr[-500:]))
+            continue
+        results = parse(done.stdout)
+        for index, name in enumerate(names):
+            assert np.array_equal(results[index, 0], references[name]), (attempt, name)
+    assert not failed, f"{len(failed)} of {CONCURRENT_RUNS} runs failed, the first: {failed[0]}"
 
 
 @pytest.mark.parametrize("folder", ["x_\u00e9t\u00e9", "100%", "a%20b c", "%41%zz"])

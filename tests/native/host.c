@@ -1,7 +1,7 @@
 /*
  * host.c: a plain FMI 2.0 co-simulation host, as C and C++ tools load FMUs (dlopen, no Python).
  *
- *   host [--cycles N] [--instances K] [--timing FILE] SPEC...
+ *   host [--cycles N] [--instances K] [--threads] [--timing FILE] [--first FILE] SPEC...
  *
  * Each SPEC file describes one run of one FMU:
  *
@@ -20,11 +20,16 @@
  * side by side, prints "<spec> <instance> <k> <output>..." (%.17g) after each step, frees them
  * and dlcloses the binary. It exits 0 when every call returned fmi2OK, else 1. With --timing,
  * it also writes "<spec> <instance> <k> <ns>" to FILE for each step: the monotonic-clock time of
- * that step's fmi2SetReal, fmi2DoStep and fmi2GetReal.
+ * that step's fmi2SetReal, fmi2DoStep and fmi2GetReal. With --first, it writes "<spec> <ns>" to
+ * FILE for each spec and cycle: the time from its dlopen to the return of its first fmi2DoStep.
+ * With --threads, the SPECs of a cycle run at once, each in a thread of its own, and their first
+ * fmi2Instantiate calls start at the same instant (a barrier), as a parallel master starts its
+ * FMUs.
  */
 
 #define _GNU_SOURCE
 #include <dlfcn.h>
+#include <pthread.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -45,7 +50,7 @@ typedef struct {
     double* rows;
 } Spec;
 
-static int failures = 0;
+static int failures = 0; /* atomically incremented */
 
 static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status,
                    fmi2String category, fmi2String message, ...)
@@ -64,7 +69,7 @@ static void check(fmi2Status status, const char* call)
 {
     if (status != fmi2OK) {
         fprintf(stderr, "%s returned %d\n", call, (int)status);
-        ++failures;
+        __atomic_add_fetch(&failures, 1, __ATOMIC_SEQ_CST);
     }
 }
 
@@ -120,6 +125,9 @@ static void read_spec(const char* file, Spec* s)
     if (name == NULL) { fprintf(stderr, "missing %s\n", #name); exit(3); }
 
 static FILE* timing = NULL;
+static FILE* first_step = NULL;
+static pthread_barrier_t start_line; /* the threads' first fmi2Instantiate, with --threads */
+static int threaded = 0;
 
 static long long now_ns(void)
 {
@@ -130,6 +138,7 @@ static long long now_ns(void)
 
 static void run(int index, const Spec* s, int instances)
 {
+    long long loaded = now_ns();
     char path[8192];
     snprintf(path, sizeof(path), "%s/binaries/linux64/%s.so", s->dir, s->id);
     void* lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
@@ -142,6 +151,7 @@ static void run(int index, const Spec* s, int instances)
     snprintf(uri, sizeof(uri), "file://%s/resources", s->dir);
     fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
     fmi2Component c[MAX_INSTANCES];
+    if (threaded) pthread_barrier_wait(&start_line);
     for (int i = 0; i < instances; ++i) {
         char name[300];
         snprintf(name, sizeof(name), "%s_%d", s->id, i);
@@ -155,6 +165,7 @@ static void run(int index, const Spec* s, int instances)
         check(fmi2ExitInitializationMode(c[i]), "fmi2ExitInitializationMode");
     }
     double out[MAX_VARS];
+    char line[MAX_VARS * 26 + 64];
     double t = 0.0;
     for (int k = 0; k < s->steps; ++k) {
         double now = s->accumulate ? t : k * s->h;
@@ -164,11 +175,14 @@ static void run(int index, const Spec* s, int instances)
                 check(fmi2SetReal(c[i], s->in, (size_t)s->n_in, &s->rows[(size_t)k * s->n_in]),
                       "fmi2SetReal");
             check(fmi2DoStep(c[i], now, s->h, fmi2True), "fmi2DoStep");
+            if (first_step && k == 0 && i == 0)
+                fprintf(first_step, "%d %lld\n", index, now_ns() - loaded);
             check(fmi2GetReal(c[i], s->out, (size_t)s->n_out, out), "fmi2GetReal");
             if (timing) fprintf(timing, "%d %d %d %lld\n", index, i, k, now_ns() - start);
-            printf("%d %d %d", index, i, k);
-            for (int j = 0; j < s->n_out; ++j) printf(" %.17g", out[j]);
-            printf("\n");
+            int used = snprintf(line, sizeof(line), "%d %d %d", index, i, k);
+            for (int j = 0; j < s->n_out; ++j)
+                used += snprintf(line + used, sizeof(line) - (size_t)used, " %.17g", out[j]);
+            puts(line); /* one call per line: the lines of threads do not mix */
         }
         t += s->h;
     }
@@ -176,32 +190,79 @@ static void run(int index, const Spec* s, int instances)
         check(fmi2Terminate(c[i]), "fmi2Terminate");
         fmi2FreeInstance(c[i]);
     }
-    if (dlclose(lib) != 0) { fprintf(stderr, "dlclose: %s\n", dlerror()); ++failures; }
+    if (dlclose(lib) != 0) {
+        fprintf(stderr, "dlclose: %s\n", dlerror());
+        __atomic_add_fetch(&failures, 1, __ATOMIC_SEQ_CST);
+    }
+}
+
+typedef struct {
+    int index, instances;
+    const Spec* spec;
+} Job;
+
+static void* run_job(void* arg)
+{
+    const Job* job = (const Job*)arg;
+    run(job->index, job->spec, job->instances);
+    return NULL;
+}
+
+/* One cycle with every spec in a thread of its own, their first fmi2Instantiate at once. */
+static void run_threads(const Spec* specs, int count, int instances)
+{
+    pthread_t* threads = calloc((size_t)count, sizeof(pthread_t));
+    Job* jobs = calloc((size_t)count, sizeof(Job));
+    pthread_barrier_init(&start_line, NULL, (unsigned)count);
+    for (int i = 0; i < count; ++i) {
+        jobs[i] = (Job){i, instances, &specs[i]};
+        if (pthread_create(&threads[i], NULL, run_job, &jobs[i]) != 0) {
+            fprintf(stderr, "pthread_create failed\n");
+            exit(3);
+        }
+    }
+    for (int i = 0; i < count; ++i) pthread_join(threads[i], NULL);
+    pthread_barrier_destroy(&start_line);
+    free(threads);
+    free(jobs);
 }
 
 int main(int argc, char** argv)
 {
     int cycles = 1, instances = 1, first = 1;
     while (first + 1 < argc && argv[first][0] == '-') {
+        if (!strcmp(argv[first], "--threads")) {
+            threaded = 1;
+            first += 1;
+            continue;
+        }
         if (!strcmp(argv[first], "--cycles")) cycles = atoi(argv[first + 1]);
         else if (!strcmp(argv[first], "--instances")) instances = atoi(argv[first + 1]);
         else if (!strcmp(argv[first], "--timing")) {
             timing = fopen(argv[first + 1], "w");
             if (timing == NULL) { perror(argv[first + 1]); return 2; }
         }
+        else if (!strcmp(argv[first], "--first")) {
+            first_step = fopen(argv[first + 1], "w");
+            if (first_step == NULL) { perror(argv[first + 1]); return 2; }
+        }
         else { fprintf(stderr, "unknown option %s\n", argv[first]); return 2; }
         first += 2;
     }
     if (instances < 1 || instances > MAX_INSTANCES || first >= argc) {
-        fprintf(stderr, "usage: host [--cycles N] [--instances K] [--timing FILE] SPEC...\n");
+        fprintf(stderr, "usage: host [--cycles N] [--instances K] [--threads] [--timing FILE] "
+                        "[--first FILE] SPEC...\n");
         return 2;
     }
     int count = argc - first;
     Spec* specs = calloc((size_t)count, sizeof(Spec));
     for (int i = 0; i < count; ++i) read_spec(argv[first + i], &specs[i]);
-    for (int cycle = 0; cycle < cycles; ++cycle)
-        for (int i = 0; i < count; ++i) run(i, &specs[i], instances);
+    for (int cycle = 0; cycle < cycles; ++cycle) {
+        if (threaded) run_threads(specs, count, instances);
+        else for (int i = 0; i < count; ++i) run(i, &specs[i], instances);
+    }
     fflush(stdout);
     if (timing) fclose(timing);
+    if (first_step) fclose(first_step);
     return failures ? 1 : 0;
 }

@@ -9,17 +9,21 @@
  * installing signal handlers in the host, checks that sys.prefix is the environment asked for
  * and that NumPy and SciPy import, and releases the GIL. PythonFMU then finds a running
  * interpreter and never finalises it. In a Python host nothing of this happens. Search order and
- * messages: see python_bootstrap().
+ * messages: see choose_python() and load_libpython(); the start-up is serialised process-wide,
+ * see startup_lock().
  */
 
 #define _GNU_SOURCE
 #include "python.h"
 
 #include <dlfcn.h>
+#include <errno.h>
+#include <fcntl.h>
 #include <limits.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/file.h>
 #include <unistd.h>
 
 #include "paths.h"
@@ -201,47 +205,62 @@ void exception_text(const PythonAPI* api, char* out, size_t size)
     api->Clear(); /* what str() or the name may have raised */
 }
 
-int python_bootstrap(const char* resources, char* error, size_t size)
+/* The start-up lock of the process. Hosts load each FMU's binary RTLD_LOCAL, so every FMU has
+ * its own statics and its own mutex: two FMUs instantiated at once by two threads would both be
+ * inside Py_InitializeEx. Every front of every build therefore takes this lock, which belongs to
+ * no binary, around the start-up: an exclusive flock(2) on the process's own /proc folder. Each
+ * open of that folder is an open file description of its own, so two threads of one process
+ * exclude each other; the folder is the process's (no other process contends), nothing is
+ * created or left behind, and the kernel drops the lock if the process dies. Returns the
+ * descriptor to pass to startup_unlock(), or -1 where /proc cannot be opened (the start-up then
+ * has only the binary's own lock). */
+static int startup_lock(void)
 {
-    static int state = 0; /* 0 not tried, 1 running, -1 failed */
-    static char failure[MESSAGE_SIZE];
-    if (state == 1) return 1;
-    if (state == -1) {
-        snprintf(error, size, "%s", failure);
-        return 0;
+    int lock = open("/proc/self", O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+    while (lock >= 0 && flock(lock, LOCK_EX) != 0) {
+        if (errno != EINTR) {
+            close(lock);
+            lock = -1;
+        }
     }
+    return lock;
+}
+
+static void startup_unlock(int lock)
+{
+    if (lock >= 0) close(lock); /* the lock goes with the last descriptor of its description */
+}
+
+/* Start the chosen Python unless one runs in the process already (the host's, or the one the
+ * front of another FMU started); 1 when Python runs, 0 with a message in failure. Called under
+ * the start-up lock. */
+static int start_python(const char* resources, char* failure, size_t size)
+{
     void* running = dlsym(RTLD_DEFAULT, "Py_IsInitialized");
-    if (running != NULL && ((int (*)(void))running)()) {
-        state = 1; /* a Python host: nothing to do */
-        return 1;
-    }
+    if (running != NULL && ((int (*)(void))running)()) return 1;
     PythonChoice py;
     memset(&py, 0, sizeof(py));
     PythonAPI api;
-    void* library = NULL;
-    if (!choose_python(resources, &py, failure, sizeof(failure))) goto failed;
-    library = load_libpython(resources, &py, failure, sizeof(failure));
-    if (library == NULL) goto failed;
+    if (!choose_python(resources, &py, failure, size)) return 0;
+    void* library = load_libpython(resources, &py, failure, size);
+    if (library == NULL) return 0;
     if (!python_api(library, &api)) {
-        snprintf(failure, sizeof(failure), "%s lacks Python's C API (%s)", py.libpython, dlerror());
-        goto failed;
+        snprintf(failure, size, "%s lacks Python's C API (%s)", py.libpython, dlerror());
+        return 0;
     }
     const char* version = api.GetVersion();
     size_t vlen = strlen(py.version);
     if (strncmp(version, py.version, vlen) != 0 || version[vlen] != '.') {
-        snprintf(failure, sizeof(failure),
+        snprintf(failure, size,
                  "%s is Python %.20s; this FMU was built for Python %s (set PAN_FMU_PYTHON to a "
                  "Python %s)", py.libpython, version, py.version, py.version);
-        goto failed;
+        return 0;
     }
-    if (api.IsInitialized()) { /* libpython was loaded but not started by the host */
-        state = 1;
-        return 1;
-    }
+    if (api.IsInitialized()) return 1; /* libpython was loaded but not started by the host */
     wchar_t* program = api.DecodeLocale(py.executable, NULL);
     if (program == NULL) {
-        snprintf(failure, sizeof(failure), "cannot decode the path %s", py.executable);
-        goto failed;
+        snprintf(failure, size, "cannot decode the path %s", py.executable);
+        return 0;
     }
     api.SetProgramName(program); /* kept: Python keeps the pointer */
     *api.IgnoreEnvironment = 1;  /* PYTHONHOME, PYTHONPATH of the host do not redirect it */
@@ -252,33 +271,42 @@ int python_bootstrap(const char* resources, char* error, size_t size)
     const char* prefix = prefix_object ? api.AsUTF8(prefix_object) : NULL;
     char real[PATH_MAX];
     if (prefix == NULL || realpath(prefix, real) == NULL || strcmp(real, py.prefix) != 0) {
-        snprintf(failure, sizeof(failure),
+        snprintf(failure, size,
                  "Python started from %s (from %s) has sys.prefix %s, not %s: its environment "
                  "was not found", py.executable, py.origin, prefix ? prefix : "?", py.prefix);
         api.SaveThread();
-        goto failed;
+        return 0;
     }
     const char* needed[] = {"numpy", "scipy"};
     for (int i = 0; i < 2; ++i) {
         void* module = api.ImportModule(needed[i]);
         if (module == NULL) {
             exception_text(&api, message, sizeof(message));
-            snprintf(failure, sizeof(failure),
+            snprintf(failure, size,
                      "Python %s (sys.prefix %s, from %s) cannot import %s: %s", py.executable,
                      py.prefix, py.origin, needed[i], message);
             api.SaveThread();
-            goto failed;
+            return 0;
         }
         api.DecRef(module);
     }
     api.SaveThread(); /* release the GIL: PythonFMU takes it for every call */
-    state = 1;
     return 1;
-failed:
-    /* libpython, if loaded (or started), stays: unloading a library that ran code is unsafe */
-    state = -1;
-    snprintf(error, size, "%s", failure);
-    return 0;
+}
+
+/* On a failure, libpython, if loaded (or started), stays: unloading a library that ran code is
+ * unsafe. */
+int python_bootstrap(const char* resources, char* error, size_t size)
+{
+    static int state = 0; /* 0 not tried, 1 running, -1 failed */
+    static char failure[MESSAGE_SIZE];
+    if (state == 0) {
+        int lock = startup_lock();
+        state = start_python(resources, failure, sizeof(failure)) ? 1 : -1;
+        startup_unlock(lock);
+    }
+    if (state == -1) snprintf(error, size, "%s", failure);
+    return state == 1;
 }
 
 const PythonAPI* running_python(void)

@@ -80,8 +80,10 @@ typedef struct PythonAPI {
 } PythonAPI;
 
 /* Start Python in a host that has none, for the FMU whose resources folder is given. Returns 1
- * when Python is running (already, or now), 0 with a message in error. A failure is
- * remembered. Not reentrant: the caller serialises the calls of its own binary. */
+ * when Python is running (already, or now), 0 with a message in error; the outcome is
+ * remembered by this binary. The fronts of any number of FMUs, of any build, may call it at once
+ * from threads of their own: the start-up is serialised process-wide (see startup_lock() in
+ * python.c). The caller serialises the calls of its own binary. */
 int python_bootstrap(const char* resources, char* error, size_t size);
 
 /* Python's C API in this process, for a Python that runs (the host's, or the one
