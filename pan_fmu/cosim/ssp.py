@@ -28,6 +28,7 @@ from fmpy import read_model_description
 from lxml import etree
 
 from pan_fmu.cosim.system import OSP_ANNOTATION, OSP_NAMESPACE, ParameterValue, System
+from pan_fmu.fmi.members import write_file, write_member
 
 _NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -167,9 +168,10 @@ def pack_ssp(system: System, path: str | Path) -> Path:
     path = Path(path)
     document = ssd_document(system)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
-        zf.writestr("SystemStructure.ssd", document)
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:  # every member readable by all
+        write_member(zf, "SystemStructure.ssd", document)
         for component in system.components:  # an FMU is a ZIP archive already: stored as it is,
             # no second layer of deflate to inflate when unpacked, for a larger archive
-            zf.write(component.source, resource_name(component.name), zipfile.ZIP_STORED)
+            write_file(zf, component.source, resource_name(component.name),
+                       compress_type=zipfile.ZIP_STORED)
     return path

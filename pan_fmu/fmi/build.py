@@ -30,6 +30,7 @@ import numpy as np
 from pythonfmu.builder import FmuBuilder
 
 from pan_fmu import compiled
+from pan_fmu.fmi.members import write_file, write_member
 
 __all__ = ["build_fmu", "compile_front", "front_sources", "kernel_cache", "package_files",
            "PACKAGE_DIR", "FRONT_DIR"]
@@ -145,24 +146,28 @@ def compile_front(dest: Path) -> Path | None:
 def _repack(fmu: Path, front: Path | None, cache: list[Path]) -> None:
     """Make ``front`` the FMU's Linux binary (PythonFMU's shipped beside it) and add the kernel
     ``cache`` to its copy of the package (PythonFMU's packing leaves ``__pycache__`` out), with
-    the record of the numba and CPU it is for (:func:`pan_fmu.compiled.cache_target`)."""
+    the record of the numba and CPU it is for (:func:`pan_fmu.compiled.cache_target`); every
+    member readable by all (:mod:`pan_fmu.fmi.members`)."""
     identifier = fmu.stem
     binary = f"binaries/linux64/{identifier}.so"
     rebuilt = fmu.with_suffix(".tmp")
     packing = zipfile.ZipFile(rebuilt, "w", zipfile.ZIP_DEFLATED)
     with zipfile.ZipFile(fmu) as source, packing as target:
         for item in source.infolist():
-            data = source.read(item)
+            if item.is_dir():
+                continue
             inner = front is not None and item.filename == binary
-            target.writestr(f"binaries/linux64/{INNER_BINARY}" if inner else item.filename, data)
+            write_member(target, f"binaries/linux64/{INNER_BINARY}" if inner else item.filename,
+                         source.read(item), date_time=item.date_time)
         if front is not None:
-            target.write(front, binary)
+            write_file(target, front, binary)
         for path in cache:  # stored, not deflated: twice the size, half the time to unpack,
             # and a master unpacks every FMU of its system for every run
-            target.write(path, f"resources/pan_fmu/{path.relative_to(PACKAGE_DIR).as_posix()}",
-                         compress_type=zipfile.ZIP_STORED)
+            name = f"resources/pan_fmu/{path.relative_to(PACKAGE_DIR).as_posix()}"
+            write_file(target, path, name, compress_type=zipfile.ZIP_STORED)
         if cache:
-            target.writestr(f"resources/pan_fmu/{compiled.CACHE_RECORD}", compiled.cache_target())
+            write_member(target, f"resources/pan_fmu/{compiled.CACHE_RECORD}",
+                         compiled.cache_target())
     rebuilt.replace(fmu)
 
 

@@ -7,6 +7,7 @@
 #define _GNU_SOURCE
 #include "paths.h"
 
+#include <errno.h>
 #include <limits.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -85,7 +86,7 @@ int resource_folder(const char* uri, char* out, size_t size)
 int read_record(const char* file, const char* key, char* value, size_t size)
 {
     FILE* f = fopen(file, "r");
-    if (f == NULL) return 0;
+    if (f == NULL) return -1;
     char line[PATH_MAX + 64];
     size_t klen = strlen(key);
     int found = 0;
@@ -101,6 +102,12 @@ int read_record(const char* file, const char* key, char* value, size_t size)
     }
     fclose(f);
     return found;
+}
+
+void record_problem(int result, const char* file, const char* key, char* out, size_t size)
+{
+    if (result < 0) snprintf(out, size, "%s: %s", file, strerror(errno));
+    else snprintf(out, size, "%s has no line %s=...", file, key);
 }
 
 int inner_location(const char* resources, char* alias, size_t alias_size, char* location,

@@ -18,8 +18,13 @@ void parent_of(const char* path, char* out, size_t size);
  * as written); 0 if the URI is no file URI of a folder. */
 int resource_folder(const char* uri, char* out, size_t size);
 
-/* Read "key = value" (spaces optional) from a small text file into value; 0 if absent. */
+/* Read "key = value" (spaces optional) from a small text file into value: 1 if found, 0 if the
+ * file has no such line, -1 (errno set) if the file cannot be opened. */
 int read_record(const char* file, const char* key, char* value, size_t size);
+
+/* Why a read_record() of file found nothing, into out: the system's reason (errno, of a result
+ * -1) or that the key is missing (0). */
+void record_problem(int result, const char* file, const char* key, char* out, size_t size);
 
 /* The file URI of the resources folder as PythonFMU's binary reads it (it only strips "file://"
  * and turns "%20" into a space): for a path with a literal "%20", the URI of a symbolic link

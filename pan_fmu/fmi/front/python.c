@@ -94,8 +94,11 @@ static int choose_python(const char* resources, PythonChoice* py, char* error, s
 {
     char record[PATH_MAX + 32];
     snprintf(record, sizeof(record), "%s/%s", resources, PYTHON_RECORD);
-    if (!read_record(record, "version", py->version, sizeof(py->version))) {
-        snprintf(error, size, "cannot read the Python version from %s", record);
+    char problem[PATH_MAX + 64];
+    int found = read_record(record, "version", py->version, sizeof(py->version));
+    if (found <= 0) {
+        record_problem(found, record, "version", problem, sizeof(problem));
+        snprintf(error, size, "cannot read the Python version: %s", problem);
         return 0;
     }
     const char* named = getenv("PAN_FMU_PYTHON");
@@ -111,16 +114,20 @@ static int choose_python(const char* resources, PythonChoice* py, char* error, s
         }
     } else {
         snprintf(py->origin, sizeof(py->origin), "the build record %s", PYTHON_RECORD);
-        if (!read_record(record, "executable", py->executable, sizeof(py->executable))) {
-            snprintf(error, size, "cannot read the Python executable from %s", record);
+        found = read_record(record, "executable", py->executable, sizeof(py->executable));
+        if (found <= 0) {
+            record_problem(found, record, "executable", problem, sizeof(problem));
+            snprintf(error, size, "cannot read the Python executable: %s", problem);
             return 0;
         }
     }
-    if (!is_file(py->executable) || access(py->executable, X_OK) != 0) {
+    errno = 0;
+    if (access(py->executable, X_OK) != 0 || !is_file(py->executable)) {
         snprintf(error, size,
-                 "Python %s (from %s) does not exist or is not executable; set PAN_FMU_PYTHON "
-                 "to a Python %s executable or environment that has NumPy and SciPy",
-                 py->executable, py->origin, py->version);
+                 "Python %s (from %s) does not exist or is not executable (%s); set "
+                 "PAN_FMU_PYTHON to a Python %s executable or environment that has NumPy and SciPy",
+                 py->executable, py->origin, errno != 0 ? strerror(errno) : "not a file",
+                 py->version);
         return 0;
     }
     /* a virtual environment: <prefix>/bin/python with <prefix>/pyvenv.cfg */
@@ -143,7 +150,7 @@ static void base_prefix(const PythonChoice* py, char* out, size_t size)
 {
     char cfg[PATH_MAX + 16], home[PATH_MAX];
     snprintf(cfg, sizeof(cfg), "%s/pyvenv.cfg", py->prefix);
-    if (read_record(cfg, "home", home, sizeof(home))) { /* home = <base>/bin */
+    if (read_record(cfg, "home", home, sizeof(home)) > 0) { /* home = <base>/bin */
         parent_of(home, out, size);
     } else {
         snprintf(out, size, "%s", py->prefix);
@@ -164,7 +171,7 @@ static void* load_libpython(const char* resources, PythonChoice* py, char* error
         snprintf(record, sizeof(record), "%s/%s", resources, PYTHON_RECORD);
         const char* env = getenv("PAN_FMU_PYTHON");
         if ((env == NULL || env[0] == '\0')
-            && read_record(record, "libpython", recorded, sizeof(recorded)))
+            && read_record(record, "libpython", recorded, sizeof(recorded)) > 0)
             snprintf(candidates[count++], PATH_MAX, "%s", recorded);
         base_prefix(py, base, sizeof(base));
         snprintf(candidates[count++], PATH_MAX, "%s/lib/libpython%s.so.1.0", base, py->version);
