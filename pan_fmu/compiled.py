@@ -15,8 +15,10 @@ cache was made for this host's numba and CPU (:func:`cache_target`, recorded bes
 :data:`CACHE_RECORD`): numba then loads them in a fraction of a second, where compiling them
 again on every load would take tens of seconds. Otherwise the FMU runs the kernels uncompiled
 (the same numbers, slower), unless ``PAN_FMU_JIT=1`` is set, which compiles them on their first
-call. A host that has imported the installed ``pan_fmu`` first (our master, the campaign
-workers) runs the FMUs on its own, compiled kernels.
+call. An FMU whose folder this process cannot write (unpacked by another account, a read-only
+mount) loads the cache it carries in place and writes nothing, neither there nor in a home or
+cache folder (:func:`_shipped_cache`). A host that has imported the installed ``pan_fmu`` first
+(our master, the campaign workers) runs the FMUs on its own, compiled kernels.
 
 Linear algebra inside a kernel goes through :data:`eigh`, :data:`svd` and :data:`solve`: numba's
 ``np.linalg`` when compiled, :mod:`pan_fmu.lapack` (NumPy's gufuncs without their
@@ -26,6 +28,7 @@ wrappers) when not; both call the same LAPACK drivers (``syevd``, ``gesdd``, ``g
 from __future__ import annotations
 
 import os
+import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
@@ -67,6 +70,61 @@ def _jit_default() -> str:
         return "0"
 
 
+def _writable(folder: Path) -> bool:
+    """Whether this process can write into ``folder`` (made if missing), tested as numba tests
+    its cache folders: with a temporary file."""
+    try:
+        folder.mkdir(exist_ok=True)
+        tempfile.TemporaryFile(dir=folder).close()
+    except OSError:
+        return False
+    return True
+
+
+def _shipped_cache() -> type | None:
+    """The numba cache of the kernels in an FMU whose folder this process cannot write; None
+    where it can (numba's own cache beside each module, as outside an FMU).
+
+    numba caches a function only where it can write: beside its module, else in a home or
+    cache folder, else nowhere, and then refuses to compile it at all ("no locator
+    available"). The returned class (a ``numba.core.caching.FunctionCache``) reads the cache
+    the FMU carries in place, from each module's ``__pycache__``, and never writes: a
+    signature it lacks is compiled in memory for this process only.
+
+    Raises
+    ------
+    ImportError
+        If this numba lacks the classes it builds on: the kernels then run uncompiled.
+    """
+    if _writable(PACKAGE / "__pycache__"):
+        return None
+    try:
+        from numba.core.caching import CompileResultCacheImpl, FunctionCache, InTreeCacheLocator
+    except ImportError as error:
+        raise ImportError(f"a read-only FMU folder and numba without {error.name}: the kernels "
+                          "run uncompiled") from error
+
+    class ShippedLocator(InTreeCacheLocator):
+        """The ``__pycache__`` beside the module, read only (a kernel without a cache there,
+        one that only other kernels call, is a miss)."""
+
+        def ensure_cache_path(self) -> None:
+            return None
+
+    class ShippedImpl(CompileResultCacheImpl):
+        _locator_classes = [ShippedLocator]
+
+    class ShippedCache(FunctionCache):
+        """Loads what the FMU carries; saves nothing."""
+
+        _impl_class = ShippedImpl
+
+        def save_overload(self, sig, data) -> None:
+            return None
+
+    return ShippedCache
+
+
 try:
     if (os.environ.get("PAN_FMU_JIT") or _jit_default()) == "0":
         raise ImportError("PAN_FMU_JIT=0: the kernels run uncompiled")
@@ -75,10 +133,15 @@ try:
 
     if _numba_config.DISABLE_JIT:
         raise ImportError("NUMBA_DISABLE_JIT=1: the kernels run uncompiled")
+    _SHIPPED = _shipped_cache() if PACKAGE.parent.name == "resources" else None
 
     def jit(func: Callable) -> Callable:
         """Compile ``func`` with numba (cached on disk), or return it as it is without numba."""
-        dispatcher = _njit(cache=True, nogil=True)(func)
+        if _SHIPPED is None:
+            dispatcher = _njit(cache=True, nogil=True)(func)
+        else:  # numba's cache slot of the dispatcher, which cache=True would fill
+            dispatcher = _njit(nogil=True)(func)
+            dispatcher._cache = _SHIPPED(func)
         JITTED.append(dispatcher)
         return dispatcher
 

@@ -45,6 +45,25 @@ def account() -> pwd.struct_passwd:
     return pwd.getpwnam(ACCOUNT)
 
 
+def open_folder(path: Path, owner: bool = False) -> Path:
+    """``path`` as a folder others can enter (made if missing), theirs if ``owner``."""
+    path.mkdir(parents=True, exist_ok=True)
+    path.chmod(0o755)
+    if owner:
+        os.chown(path, account().pw_uid, account().pw_gid)
+    return path
+
+
+def unpacked(archive: Path, folder: Path) -> Path:
+    """``archive`` unpacked into ``folder`` with ``unzip`` by this (root) process, its folders
+    open to others as with a umask of 022 (the files keep the archive's modes)."""
+    subprocess.run(["unzip", "-q", str(archive), "-d", str(folder)], check=True)
+    for path in [folder, *folder.rglob("*")]:
+        if path.is_dir():
+            path.chmod(0o755)
+    return folder
+
+
 def _closed_folders(path: Path) -> list[tuple[Path, Path]]:
     """The folders on the way to ``path`` that others cannot enter, top down, each with its
     child on that way."""

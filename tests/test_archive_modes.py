@@ -9,7 +9,6 @@
 
 from __future__ import annotations
 
-import os
 import stat
 import subprocess
 import sys
@@ -18,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from other_user import account, other_user_skip, run_as_other_user
+from other_user import open_folder, other_user_skip, run_as_other_user, unpacked
 from test_native_hosts import Run, compile_host, parse
 
 from pan_fmu.cosim.scenario_systems import pack_scenarios
@@ -64,22 +63,6 @@ def test_unzip_restores_the_modes(archives, tmp_path):
         assert not wrong, (archive.name, wrong)
 
 
-def _open_folder(path: Path) -> Path:
-    """A folder others can enter (the unpacked FMU, the host)."""
-    path.mkdir(parents=True, exist_ok=True)
-    path.chmod(0o755)
-    return path
-
-
-def _unpacked(fmu: Path, folder: Path) -> Path:
-    """``fmu`` unpacked with ``unzip`` by this (root) process."""
-    subprocess.run(["unzip", "-q", str(fmu), "-d", str(folder)], check=True)
-    for path in [folder, *folder.rglob("*")]:  # folders: as by a umask of 022
-        if path.is_dir():
-            path.chmod(0o755)
-    return folder
-
-
 def _as_nobody(host: Path, spec: Path, home: Path) -> subprocess.CompletedProcess:
     env = {"PATH": "/usr/bin:/bin", "HOME": str(home)}
     return run_as_other_user([str(host), str(spec)], [host.parent, spec.parent, sys.prefix,
@@ -92,17 +75,16 @@ def other_user(tmp_path) -> dict[str, Path]:
     reason = other_user_skip()
     if reason is not None:
         pytest.skip(reason)
-    place = _open_folder(tmp_path / "shared")
-    home = _open_folder(place / "home")
-    os.chown(home, account().pw_uid, account().pw_gid)
-    host = compile_host(_open_folder(place / "bin") / "host")
+    place = open_folder(tmp_path / "shared")
+    home = open_folder(place / "home", owner=True)
+    host = compile_host(open_folder(place / "bin") / "host")
     return {"place": place, "home": home, "host": host}
 
 
 @pytest.mark.parametrize("name", ["Allocator_n3m6", "ScalarPlant"])
 def test_an_fmu_unpacked_by_root_runs_as_another_user(fmus, other_user, name):
     place = other_user["place"]
-    unzip = _unpacked(fmus[name], place / name)
+    unzip = unpacked(fmus[name], place / name)
     run = Run(fmus[name], unzip, steps=STEPS)
     done = _as_nobody(other_user["host"], run.spec(place / f"{name}.txt"), other_user["home"])
     assert done.returncode == 0, done.stderr[-3000:]
@@ -111,7 +93,7 @@ def test_an_fmu_unpacked_by_root_runs_as_another_user(fmus, other_user, name):
 
 def test_an_unreadable_resource_file_is_named_with_the_reason(fmus, other_user):
     place = other_user["place"]
-    unzip = _unpacked(fmus["ScalarPlant"], place / "closed")
+    unzip = unpacked(fmus["ScalarPlant"], place / "closed")
     record = unzip / "resources" / "pan_fmu_python.txt"
     record.chmod(0o600)  # as Python's zipfile used to write it
     run = Run(fmus["ScalarPlant"], unzip, steps=STEPS)
