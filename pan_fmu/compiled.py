@@ -11,14 +11,16 @@ gives the same numbers, only slower.
 
 Inside an FMU (the copy of this package in ``<fmu>/resources/pan_fmu``) the kernels are compiled
 only if the FMU carries their cache files (:func:`cache_files`, shipped by the build) and the
-cache was made for this host's numba and CPU (:func:`cache_target`, recorded beside it in
-:data:`CACHE_RECORD`): numba then loads them in a fraction of a second, where compiling them
+cache was made for this host's numba, Python and CPU (:func:`cache_target`, recorded beside it
+in :data:`CACHE_RECORD`): numba then loads them in a fraction of a second, where compiling them
 again on every load would take tens of seconds. Otherwise the FMU runs the kernels uncompiled
 (the same numbers, slower), unless ``PAN_FMU_JIT=1`` is set, which compiles them on their first
 call. An FMU whose folder this process cannot write (unpacked by another account, a read-only
 mount) loads the cache it carries in place and writes nothing, neither there nor in a home or
 cache folder (:func:`_shipped_cache`). A host that has imported the installed ``pan_fmu`` first
-(our master, the campaign workers) runs the FMUs on its own, compiled kernels.
+(our master, the campaign workers) runs the FMUs on its own, compiled kernels. Every slave of
+an FMU logs (fmi2OK) :data:`KERNELS_NOTE`, how the kernels run and why, when they are not
+simply compiled.
 
 Linear algebra inside a kernel goes through :data:`eigh`, :data:`svd` and :data:`solve`: numba's
 ``np.linalg`` when compiled, :mod:`pan_fmu.lapack` (NumPy's gufuncs without their
@@ -36,10 +38,12 @@ import numpy as np
 
 from pan_fmu import lapack
 
-__all__ = ["COMPILED", "CACHE_RECORD", "jit", "cache_files", "cache_target", "eigh", "svd",
-           "solve"]
+__all__ = ["COMPILED", "CACHE_RECORD", "KERNELS_NOTE", "jit", "cache_files", "cache_target",
+           "eigh", "svd", "solve"]
 
 PACKAGE = Path(__file__).resolve().parent
+#: whether this is an FMU's copy of the package (``<fmu>/resources/pan_fmu``)
+IN_FMU = PACKAGE.parent.name == "resources"
 
 #: the file, beside this module in an FMU's copy of the package, naming the target of its cache
 CACHE_RECORD = "kernel_cache.txt"
@@ -49,25 +53,44 @@ JITTED: list = []
 
 
 def cache_target() -> str:
-    """What a numba cache is valid for: numba's version and the LLVM target (triple, CPU name,
-    CPU features) it compiles for here. Imports numba (ImportError without it)."""
+    """What a numba cache is valid for: numba's version, the Python minor version (numba keeps a
+    cache per version) and the LLVM target (triple, CPU name, CPU features) it compiles for
+    here. Imports numba (ImportError without it)."""
+    import sys
+
     import numba
     from numba.core.registry import cpu_target
 
     triple, cpu, features = cpu_target.target_context.codegen().magic_tuple()
-    return f"numba {numba.__version__}\ntriple {triple}\ncpu {cpu}\nfeatures {features}\n"
+    python = f"{sys.version_info.major}.{sys.version_info.minor}"
+    return (f"numba {numba.__version__}\npython {python}\ntriple {triple}\ncpu {cpu}\n"
+            f"features {features}\n")
 
 
-def _jit_default() -> str:
-    """"1"; inside an FMU's resources "1" only if they carry a kernel cache made for this host's
-    numba and CPU, else "0" (module docstring)."""
-    if PACKAGE.parent.name != "resources":
-        return "1"
-    record = PACKAGE / CACHE_RECORD
+def _target_summary(target: str) -> str:
+    """numba, Python and CPU of a :func:`cache_target` text, for a message."""
+    fields = dict(line.split(" ", 1) for line in target.splitlines() if " " in line)
+    return (f"numba {fields.get('numba', '?')}, Python {fields.get('python', '?')}, "
+            f"CPU {fields.get('cpu', '?')}")
+
+
+def _cache_problem() -> str | None:
+    """Why the kernel cache of this FMU's copy of the package cannot serve here; None if it can
+    (it was made for this host's numba, Python and CPU)."""
     try:
-        return "1" if record.read_text() == cache_target() else "0"
-    except Exception:  # no cache shipped, no numba, or a numba that cannot start: uncompiled
-        return "0"
+        shipped = (PACKAGE / CACHE_RECORD).read_text()
+    except OSError:
+        return "the FMU carries no kernel cache"
+    try:
+        here = cache_target()
+    except ImportError:
+        return "numba is not installed here"
+    except Exception as error:  # a numba that cannot start
+        return f"numba cannot start here ({error})"
+    if shipped != here:
+        return (f"the FMU's kernel cache was made for {_target_summary(shipped)}, this host has "
+                f"{_target_summary(here)}")
+    return None
 
 
 def _writable(folder: Path) -> bool:
@@ -125,15 +148,24 @@ def _shipped_cache() -> type | None:
     return ShippedCache
 
 
+#: inside an FMU, how its kernels run here when not simply compiled (every slave logs it), or ""
+KERNELS_NOTE = ""
 try:
-    if (os.environ.get("PAN_FMU_JIT") or _jit_default()) == "0":
-        raise ImportError("PAN_FMU_JIT=0: the kernels run uncompiled")
+    _CHOICE = os.environ.get("PAN_FMU_JIT")
+    if _CHOICE == "0":
+        raise ImportError("PAN_FMU_JIT=0")
+    _PROBLEM = _cache_problem() if IN_FMU and _CHOICE != "1" else None
+    if _PROBLEM is not None:
+        raise ImportError(_PROBLEM)
     from numba import config as _numba_config
     from numba import njit as _njit
 
     if _numba_config.DISABLE_JIT:
-        raise ImportError("NUMBA_DISABLE_JIT=1: the kernels run uncompiled")
-    _SHIPPED = _shipped_cache() if PACKAGE.parent.name == "resources" else None
+        raise ImportError("NUMBA_DISABLE_JIT=1")
+    _SHIPPED = _shipped_cache() if IN_FMU else None
+    if _SHIPPED is not None:
+        KERNELS_NOTE = ("the kernels load from the FMU's cache in place: its folder cannot be "
+                        "written here")
 
     def jit(func: Callable) -> Callable:
         """Compile ``func`` with numba (cached on disk), or return it as it is without numba."""
@@ -147,7 +179,9 @@ try:
 
     COMPILED = True
     eigh, svd, solve = np.linalg.eigh, np.linalg.svd, np.linalg.solve
-except ImportError:
+except ImportError as _error:
+    if IN_FMU:
+        KERNELS_NOTE = f"the kernels run uncompiled (the same numbers, slower): {_error}"
 
     def jit(func: Callable) -> Callable:
         """Compile ``func`` with numba (cached on disk), or return it as it is without numba."""

@@ -53,7 +53,6 @@ import dataclasses
 import keyword
 import math
 import re
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -238,6 +237,8 @@ def load_vehicle(path: str | Path) -> Vehicle:
     VehicleError
         Naming the file and the key at fault (or the line of a TOML syntax error).
     """
+    import tomllib  # here: an FMU imports this module, and Python 3.10 has no tomllib
+
     path = Path(path)
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))

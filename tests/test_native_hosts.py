@@ -248,7 +248,8 @@ def _other_libpython() -> str | None:
 def test_another_minor_version_is_named(host, runs, tmp_path):
     library = _other_libpython()
     done = _instantiate_with(host, runs, tmp_path, PAN_FMU_LIBPYTHON=library)
-    _refused(done, library, f"built for Python {sys.version_info.major}.{sys.version_info.minor}")
+    version = f"{sys.version_info.major}.{sys.version_info.minor}"
+    _refused(done, library, "is Python", version)  # its own version and the Python's, or the range
 
 
 # --- host mistakes, through FMPy's thin wrapper of the C API -----------------------------------

@@ -43,6 +43,9 @@ FRONT_DIR = Path(__file__).resolve().parent / "front"
 INNER_BINARY = "pythonfmu-export.so"
 #: the record of the building Python in the FMU's resources, read by the front
 PYTHON_RECORD = "pan_fmu_python.txt"
+#: the oldest and newest CPython the front starts in a host without Python: the models are pure
+#: Python, the FMU carries the package, NumPy and SciPy come from that Python's environment
+SUPPORTED_PYTHONS = ((3, 10), (3, 13))
 
 
 def package_files() -> list[Path]:
@@ -95,7 +98,8 @@ def python_record() -> str:
     ``executable`` is this environment's interpreter as invoked (a virtual environment's
     ``bin/python``, not the base interpreter it links to, so that Python's start-up finds the
     environment's ``pyvenv.cfg`` and site-packages); ``libpython`` the shared library of the base
-    installation; ``version`` the minor version the FMU needs.
+    installation; ``version`` its major.minor (the front accepts any of
+    :data:`SUPPORTED_PYTHONS`).
 
     Examples
     --------
@@ -126,7 +130,9 @@ def compile_front(dest: Path) -> Path | None:
 
     output = dest / "front.so"
     headers = Path(fmpy.__file__).parent / "c-code"
-    names = [f'-DINNER_NAME="{INNER_BINARY}"', f'-DPYTHON_RECORD="{PYTHON_RECORD}"']
+    (_, oldest), (_, newest) = SUPPORTED_PYTHONS
+    names = [f'-DINNER_NAME="{INNER_BINARY}"', f'-DPYTHON_RECORD="{PYTHON_RECORD}"',
+             f"-DPYTHON_OLDEST={oldest}", f"-DPYTHON_NEWEST={newest}"]
     sources = [str(path) for path in front_sources() if path.suffix == ".c"]
     # -ffp-contract=off: no fused multiply-add, so the front's time grid is Python's to the bit;
     # -fvisibility=hidden: the binary exports the FMI functions only

@@ -58,6 +58,7 @@ from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real, String
 
+from pan_fmu import compiled
 from pan_fmu.blocks import all_finite
 from pan_fmu.fmi.state import StateError, decode, encode
 from pan_fmu.units import UNITS, unit_definition
@@ -227,6 +228,8 @@ class BlockSlave(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        if compiled.KERNELS_NOTE:  # how the FMU's kernels run in this host, when not compiled
+            self.log(compiled.KERNELS_NOTE)
         self.values: dict[str, np.ndarray] = {}
         self.units: dict[str, str] = {}
         self.output_dependencies: dict[str, tuple[str, ...]] = {}

@@ -33,14 +33,68 @@
 #ifndef PYTHON_RECORD
 #error "compile with -DPYTHON_RECORD=... (pan_fmu.fmi.build.compile_front)"
 #endif
+/* the CPython minor versions 3.OLDEST to 3.NEWEST the FMUs run on (their models are pure
+ * Python), given by pan_fmu.fmi.build */
+#if !defined(PYTHON_OLDEST) || !defined(PYTHON_NEWEST)
+#error "compile with -DPYTHON_OLDEST=... -DPYTHON_NEWEST=... (pan_fmu.fmi.build.compile_front)"
+#endif
 
 typedef struct {
     char executable[PATH_MAX];  /* the Python whose environment the FMU uses */
     char origin[64];            /* where that choice came from, for messages */
     char prefix[PATH_MAX];      /* the sys.prefix it must get: a venv folder or an installation */
-    char version[16];           /* major.minor the FMU was built with */
+    char built[16];             /* major.minor the FMU was built with */
+    char version[16];           /* major.minor of the chosen Python; "" if it cannot be told */
     char libpython[PATH_MAX];   /* the library that was loaded */
 } PythonChoice;
+
+/* Whether version ("3.12", "3.12.1 (main, ...)") is a CPython the FMUs run on. */
+static int supported(const char* version)
+{
+    int major = 0, minor = 0;
+    return sscanf(version, "%d.%d", &major, &minor) == 2 && major == 3 && minor >= PYTHON_OLDEST
+           && minor <= PYTHON_NEWEST;
+}
+
+/* Whether two versions have the same major.minor. */
+static int same_minor(const char* a, const char* b)
+{
+    int a_major = 0, a_minor = 0, b_major = 0, b_minor = 0;
+    return sscanf(a, "%d.%d", &a_major, &a_minor) == 2 && sscanf(b, "%d.%d", &b_major, &b_minor) == 2
+           && a_major == b_major && a_minor == b_minor;
+}
+
+/* major.minor of "3.12.1..." into out ("" if it is none). */
+static void minor_of(const char* version, char* out, size_t size)
+{
+    int major = 0, minor = 0;
+    if (sscanf(version, "%d.%d", &major, &minor) == 2) snprintf(out, size, "%d.%d", major, minor);
+    else out[0] = '\0';
+}
+
+/* The version of the chosen Python without running it: the build record's for the recorded
+ * Python; else a virtual environment's pyvenv.cfg (version, or version_info); else the name
+ * of the real executable (python3.12); "" if none tells. */
+static void version_of(PythonChoice* py, int recorded)
+{
+    char cfg[PATH_MAX + 16], value[64], real[PATH_MAX];
+    py->version[0] = '\0';
+    if (recorded) {
+        snprintf(py->version, sizeof(py->version), "%s", py->built);
+        return;
+    }
+    snprintf(cfg, sizeof(cfg), "%s/pyvenv.cfg", py->prefix);
+    if (read_record(cfg, "version", value, sizeof(value)) > 0
+        || read_record(cfg, "version_info", value, sizeof(value)) > 0) {
+        minor_of(value, py->version, sizeof(py->version));
+        return;
+    }
+    if (realpath(py->executable, real) != NULL) {
+        const char* name = strrchr(real, '/');
+        name = name != NULL ? name + 1 : real;
+        if (strncmp(name, "python", 6) == 0) minor_of(name + 6, py->version, sizeof(py->version));
+    }
+}
 
 static int python_api(void* library, PythonAPI* api)
 {
@@ -95,7 +149,7 @@ static int choose_python(const char* resources, PythonChoice* py, char* error, s
     char record[PATH_MAX + 32];
     snprintf(record, sizeof(record), "%s/%s", resources, PYTHON_RECORD);
     char problem[PATH_MAX + 64];
-    int found = read_record(record, "version", py->version, sizeof(py->version));
+    int found = read_record(record, "version", py->built, sizeof(py->built));
     if (found <= 0) {
         record_problem(found, record, "version", problem, sizeof(problem));
         snprintf(error, size, "cannot read the Python version: %s", problem);
@@ -106,7 +160,7 @@ static int choose_python(const char* resources, PythonChoice* py, char* error, s
         snprintf(py->origin, sizeof(py->origin), "PAN_FMU_PYTHON");
         if (is_dir(named)) {
             snprintf(py->executable, sizeof(py->executable), "%s/bin/python%s", named,
-                     py->version);
+                     py->built);
             if (!is_file(py->executable))
                 snprintf(py->executable, sizeof(py->executable), "%s/bin/python3", named);
         } else {
@@ -125,9 +179,10 @@ static int choose_python(const char* resources, PythonChoice* py, char* error, s
     if (access(py->executable, X_OK) != 0 || !is_file(py->executable)) {
         snprintf(error, size,
                  "Python %s (from %s) does not exist or is not executable (%s); set "
-                 "PAN_FMU_PYTHON to a Python %s executable or environment that has NumPy and SciPy",
+                 "PAN_FMU_PYTHON to a CPython 3.%d to 3.%d executable or environment that has "
+                 "NumPy and SciPy",
                  py->executable, py->origin, errno != 0 ? strerror(errno) : "not a file",
-                 py->version);
+                 PYTHON_OLDEST, PYTHON_NEWEST);
         return 0;
     }
     /* a virtual environment: <prefix>/bin/python with <prefix>/pyvenv.cfg */
@@ -142,6 +197,14 @@ static int choose_python(const char* resources, PythonChoice* py, char* error, s
         parent_of(bin, top, sizeof(top));
     }
     if (realpath(top, py->prefix) == NULL) snprintf(py->prefix, sizeof(py->prefix), "%s", top);
+    version_of(py, named == NULL || named[0] == '\0');
+    if (py->version[0] != '\0' && !supported(py->version)) {
+        snprintf(error, size,
+                 "Python %s (from %s) is Python %s; this FMU needs a CPython 3.%d to 3.%d that has "
+                 "NumPy and SciPy (set PAN_FMU_PYTHON to one)", py->executable, py->origin,
+                 py->version, PYTHON_OLDEST, PYTHON_NEWEST);
+        return 0;
+    }
     return 1;
 }
 
@@ -166,6 +229,10 @@ static void* load_libpython(const char* resources, PythonChoice* py, char* error
     const char* named = getenv("PAN_FMU_LIBPYTHON");
     if (named != NULL && named[0] != '\0') {
         snprintf(candidates[count++], PATH_MAX, "%s", named);
+    } else if (py->version[0] == '\0') {
+        snprintf(error, size, "cannot tell the version of Python %s (from %s): set "
+                 "PAN_FMU_LIBPYTHON to its libpython", py->executable, py->origin);
+        return NULL;
     } else {
         char record[PATH_MAX + 32], recorded[PATH_MAX], base[PATH_MAX];
         snprintf(record, sizeof(record), "%s/%s", resources, PYTHON_RECORD);
@@ -178,8 +245,9 @@ static void* load_libpython(const char* resources, PythonChoice* py, char* error
         snprintf(candidates[count++], PATH_MAX, "%s/lib/x86_64-linux-gnu/libpython%s.so.1.0", base,
                  py->version);
     }
-    size_t used = (size_t)snprintf(error, size, "no usable libpython%s for %s (from %s); tried:",
-                                   py->version, py->executable, py->origin);
+    size_t used = (size_t)snprintf(error, size,
+                                   "no usable libpython%s for %s (Python %s, from %s); tried:",
+                                   py->version, py->executable, py->version, py->origin);
     for (int i = 0; i < count; ++i) {
         void* library = is_file(candidates[i]) ? dlopen(candidates[i], RTLD_NOW | RTLD_GLOBAL) : NULL;
         if (library != NULL) {
@@ -191,7 +259,8 @@ static void* load_libpython(const char* resources, PythonChoice* py, char* error
                                      is_file(candidates[i]) ? dlerror() : "not found");
     }
     if (used < size)
-        snprintf(error + used, size - used, "; set PAN_FMU_LIBPYTHON to the library's path");
+        snprintf(error + used, size - used, "; a Python built without --enable-shared has none; "
+                 "set PAN_FMU_LIBPYTHON to the library's path");
     return NULL;
 }
 
@@ -251,16 +320,30 @@ static int start_python(const char* resources, char* failure, size_t size)
     if (!choose_python(resources, &py, failure, size)) return 0;
     void* library = load_libpython(resources, &py, failure, size);
     if (library == NULL) return 0;
-    if (!python_api(library, &api)) {
-        snprintf(failure, size, "%s lacks Python's C API (%s)", py.libpython, dlerror());
+    const char* (*get_version)(void) = (const char* (*)(void))dlsym(library, "Py_GetVersion");
+    if (get_version == NULL) {
+        snprintf(failure, size, "%s is no libpython (it has no Py_GetVersion)", py.libpython);
         return 0;
     }
-    const char* version = api.GetVersion();
-    size_t vlen = strlen(py.version);
-    if (strncmp(version, py.version, vlen) != 0 || version[vlen] != '.') {
+    const char* version = get_version();
+    int shown = (int)strcspn(version, " "); /* "3.12.1", without the build's date and compiler */
+    if (shown > 20) shown = 20;
+    if (!supported(version)) {
         snprintf(failure, size,
-                 "%s is Python %.20s; this FMU was built for Python %s (set PAN_FMU_PYTHON to a "
-                 "Python %s)", py.libpython, version, py.version, py.version);
+                 "%s is Python %.*s; this FMU needs a CPython 3.%d to 3.%d that has NumPy and "
+                 "SciPy (it was built with Python %s)", py.libpython, shown, version,
+                 PYTHON_OLDEST, PYTHON_NEWEST, py.built);
+        return 0;
+    }
+    if (py.version[0] != '\0' && !same_minor(version, py.version)) {
+        snprintf(failure, size,
+                 "%s is Python %.*s, but %s (from %s) is Python %s: set PAN_FMU_LIBPYTHON to "
+                 "the libpython of that Python", py.libpython, shown, version, py.executable,
+                 py.origin, py.version);
+        return 0;
+    }
+    if (!python_api(library, &api)) {
+        snprintf(failure, size, "%s lacks Python's C API (%s)", py.libpython, dlerror());
         return 0;
     }
     if (api.IsInitialized()) return 1; /* libpython was loaded but not started by the host */
