@@ -1,5 +1,6 @@
 """Every archive pan-fmu writes is readable by every user, and its FMUs run as another user.
 
+* the FMUs carry the binaries of the platform the tests run (linux64) and no other;
 * every member of every FMU (the models' and the exported allocators') and of every SSP archive
   has a Unix mode: 0755 for an FMU's binaries, 0644 for the rest; ``unzip`` restores those modes;
 * an FMU unpacked by root runs in the C host as ``nobody``, with FMPy's numbers;
@@ -21,6 +22,7 @@ from other_user import open_folder, other_user_skip, run_as_other_user, unpacked
 from test_native_hosts import Run, compile_host, parse
 
 from pan_fmu.cosim.scenario_systems import pack_scenarios
+from pan_fmu.fmi.build import PLATFORMS
 from pan_fmu.fmi.members import EXECUTABLE, READABLE
 
 STEPS = 5
@@ -36,6 +38,17 @@ def archives(fmus, tmp_path_factory) -> list[Path]:
     folder = next(iter(fmus.values())).parent
     ssps = pack_scenarios(folder, tmp_path_factory.mktemp("ssp"), "jacobi")
     return [*fmus.values(), *ssps]
+
+
+def test_the_fmus_carry_only_the_platforms_tested(fmus):
+    from fmpy import supported_platforms
+
+    assert PLATFORMS == ("linux64",)
+    for name, fmu in fmus.items():
+        assert supported_platforms(str(fmu)) == ["linux64"], name
+        with zipfile.ZipFile(fmu) as zf:
+            folders = {n.split("/")[1] for n in zf.namelist() if n.startswith("binaries/")}
+        assert folders == {"linux64"}, (name, folders)
 
 
 def test_every_member_has_a_mode_readable_by_all(archives):

@@ -262,3 +262,18 @@ def test_proxyfmu_runs_each_fmu_in_a_process_of_its_own_as_our_master(runs, tool
                        float(SCENARIOS["scalar"]().step), record=record, env=HOST_ENV,
                        folder=tools.folder / "proxied_run")
     assert_host_agrees(run, ours, CSV_TOLERANCE, CSV_TIME_RTOL)
+
+
+def test_an_fmu_that_cannot_start_leaves_ecos_at_status_0_with_zeros(tools, archives, tmp_path):
+    """What an Ecos user must know: when the FMUs cannot start (here: no Python where
+    ``PAN_FMU_PYTHON`` points), ``ecos`` still exits 0 and writes zeros; the FMUs' reason is in
+    its log at level debug (or trace) only."""
+    env = {"PAN_FMU_PYTHON": "/no/such/python3"}
+    quiet = run_ecos_cli(tools, archives["scalar"], 1.0, 0.1, record=["plant.x"], env=env,
+                         folder=tmp_path / "warn")
+    assert quiet.returncode == 0 and "/no/such/python3" not in quiet.stdout + quiet.stderr
+    assert quiet.result is not None and not np.any(quiet.result["plant.x"])
+    told = run_ecos_cli(tools, archives["scalar"], 1.0, 0.1, record=["plant.x"], env=env,
+                        folder=tmp_path / "debug", log_level="debug")
+    assert told.returncode == 0
+    assert "Python /no/such/python3 (from PAN_FMU_PYTHON) does not exist" in told.stdout

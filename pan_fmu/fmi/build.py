@@ -41,6 +41,9 @@ PACKAGE_DIR = Path(__file__).resolve().parent.parent
 FRONT_DIR = Path(__file__).resolve().parent / "front"
 #: name under which PythonFMU's own binary is shipped beside the front
 INNER_BINARY = "pythonfmu-export.so"
+#: the platforms whose binaries an FMU carries: those the tests run (PythonFMU's others, its
+#: win64 binary without the front, are left out)
+PLATFORMS = ("linux64",)
 #: the record of the building Python in the FMU's resources, read by the front
 PYTHON_RECORD = "pan_fmu_python.txt"
 #: the oldest and newest CPython the front starts in a host without Python: the models are pure
@@ -149,18 +152,26 @@ def compile_front(dest: Path) -> Path | None:
     return output
 
 
+def _shipped(name: str) -> bool:
+    """Whether PythonFMU's member ``name`` stays in the FMU: all but the binaries of platforms
+    outside :data:`PLATFORMS`."""
+    parts = name.split("/")
+    return parts[0] != "binaries" or len(parts) < 3 or parts[1] in PLATFORMS
+
+
 def _repack(fmu: Path, front: Path | None, cache: list[Path]) -> None:
-    """Make ``front`` the FMU's Linux binary (PythonFMU's shipped beside it) and add the kernel
-    ``cache`` to its copy of the package (PythonFMU's packing leaves ``__pycache__`` out), with
-    the record of the numba and CPU it is for (:func:`pan_fmu.compiled.cache_target`); every
-    member readable by all (:mod:`pan_fmu.fmi.members`)."""
+    """Make ``front`` the FMU's Linux binary (PythonFMU's shipped beside it), keep the binaries
+    of :data:`PLATFORMS` only, and add the kernel ``cache`` to its copy of the package
+    (PythonFMU's packing leaves ``__pycache__`` out), with the record of the numba, Python and
+    CPU it is for (:func:`pan_fmu.compiled.cache_target`); every member readable by all
+    (:mod:`pan_fmu.fmi.members`)."""
     identifier = fmu.stem
     binary = f"binaries/linux64/{identifier}.so"
     rebuilt = fmu.with_suffix(".tmp")
     packing = zipfile.ZipFile(rebuilt, "w", zipfile.ZIP_DEFLATED)
     with zipfile.ZipFile(fmu) as source, packing as target:
         for item in source.infolist():
-            if item.is_dir():
+            if item.is_dir() or not _shipped(item.filename):
                 continue
             inner = front is not None and item.filename == binary
             write_member(target, f"binaries/linux64/{INNER_BINARY}" if inner else item.filename,
