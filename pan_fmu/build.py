@@ -30,6 +30,7 @@ from pan_fmu.fmi.build import (
     python_record,
 )
 from pan_fmu.fmi.export import export_allocator
+from pan_fmu.fmi.runtime import RuntimeUnavailable
 
 __all__ = ["ROOT", "model_scripts", "paper_vehicles", "build_all", "configure_build",
            "run_build"]
@@ -50,16 +51,18 @@ def paper_vehicles() -> list[Path]:
     return sorted(VEHICLES_DIR.glob("paper_*.toml"))
 
 
-def _digest(source: Path) -> str:
+def _digest(source: Path, self_contained: bool = False) -> str:
     """Digest of everything an FMU is built from (its script or vehicle file, and the rest)."""
-    sha = hashlib.sha256((pythonfmu.__version__ + python_record()).encode())
+    sha = hashlib.sha256((pythonfmu.__version__ + python_record()
+                          + ("self-contained" if self_contained else "")).encode())
     for path in [source, *front_sources(), *package_files()]:
         sha.update(path.relative_to(ROOT).as_posix().encode())
         sha.update(path.read_bytes())
     return sha.hexdigest()
 
 
-def build_all(out_dir: str | Path = ROOT / "build" / "fmus", force: bool = False) -> list[Path]:
+def build_all(out_dir: str | Path = ROOT / "build" / "fmus", force: bool = False,
+              self_contained: bool = False) -> list[Path]:
     """Build the FMU of every :func:`model_scripts` and :func:`paper_vehicles` into ``out_dir``,
     skipping up-to-date ones.
 
@@ -69,6 +72,8 @@ def build_all(out_dir: str | Path = ROOT / "build" / "fmus", force: bool = False
         Destination folder (default ``build/fmus`` of the project).
     force : bool
         Rebuild even when nothing changed.
+    self_contained : bool
+        FMUs that carry this Python, NumPy and SciPy (:mod:`pan_fmu.fmi.runtime`).
 
     Returns
     -------
@@ -88,7 +93,7 @@ def build_all(out_dir: str | Path = ROOT / "build" / "fmus", force: bool = False
     with tempfile.TemporaryDirectory(prefix="panfmu_front_") as scratch:
         front: Path | None = None
         for source in model_scripts() + paper_vehicles():
-            digest = _digest(source)
+            digest = _digest(source, self_contained)
             stamp = stamps / source.stem
             if not force and stamp.exists():
                 recorded, fmu_name = stamp.read_text().split()
@@ -97,7 +102,7 @@ def build_all(out_dir: str | Path = ROOT / "build" / "fmus", force: bool = False
                     continue
             front = front or compile_front(Path(scratch))
             build = export_allocator if source.suffix == ".toml" else build_fmu
-            fmu = build(source, out_dir, front)
+            fmu = build(source, out_dir, front, self_contained=self_contained)
             stamp.write_text(f"{digest} {fmu.name}\n")
             paths.append(fmu)
     return paths
@@ -108,6 +113,9 @@ def configure_build(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default=str(ROOT / "build" / "fmus"),
                         help="folder for the FMUs (default: build/fmus)")
     parser.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    parser.add_argument("--self-contained", action="store_true",
+                        help="FMUs that carry this Python, NumPy and SciPy, for machines "
+                        "without Python (docs/hosts.md)")
 
 
 def run_build(args: argparse.Namespace) -> int:
@@ -120,7 +128,12 @@ def run_build(args: argparse.Namespace) -> int:
               "builds the models of a source checkout installed with pip install -e",
               file=sys.stderr)
         return 1
-    for path in build_all(args.out, force=args.force):
+    try:
+        paths = build_all(args.out, force=args.force, self_contained=args.self_contained)
+    except RuntimeUnavailable as exc:  # --self-contained with a Python that cannot be carried
+        print(f"pan-fmu build: error: {exc}", file=sys.stderr)
+        return 1
+    for path in paths:
         print(path)
     for path in pack_scenarios(args.out, Path(args.out).parent):
         print(path)

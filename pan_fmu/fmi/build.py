@@ -30,6 +30,7 @@ import numpy as np
 from pythonfmu.builder import FmuBuilder
 
 from pan_fmu import compiled
+from pan_fmu.fmi import runtime
 from pan_fmu.fmi.members import write_file, write_member
 
 __all__ = ["build_fmu", "compile_front", "front_sources", "kernel_cache", "package_files",
@@ -159,11 +160,13 @@ def _shipped(name: str) -> bool:
     return parts[0] != "binaries" or len(parts) < 3 or parts[1] in PLATFORMS
 
 
-def _repack(fmu: Path, front: Path | None, cache: list[Path]) -> None:
+def _repack(fmu: Path, front: Path | None, cache: list[Path],
+            carried: list[tuple[str, Path]] = ()) -> None:
     """Make ``front`` the FMU's Linux binary (PythonFMU's shipped beside it), keep the binaries
     of :data:`PLATFORMS` only, and add the kernel ``cache`` to its copy of the package
     (PythonFMU's packing leaves ``__pycache__`` out), with the record of the numba, Python and
-    CPU it is for (:func:`pan_fmu.compiled.cache_target`); every member readable by all
+    CPU it is for (:func:`pan_fmu.compiled.cache_target`), and the ``carried`` runtime's files
+    (member name, file; :mod:`pan_fmu.fmi.runtime`); every member readable by all
     (:mod:`pan_fmu.fmi.members`)."""
     identifier = fmu.stem
     binary = f"binaries/linux64/{identifier}.so"
@@ -185,10 +188,13 @@ def _repack(fmu: Path, front: Path | None, cache: list[Path]) -> None:
         if cache:
             write_member(target, f"resources/pan_fmu/{compiled.CACHE_RECORD}",
                          compiled.cache_target())
+        for name, path in carried:
+            write_file(target, path, name)
     rebuilt.replace(fmu)
 
 
-def build_fmu(script: Path, out_dir: Path, front: Path | None = None) -> Path:
+def build_fmu(script: Path, out_dir: Path, front: Path | None = None,
+              self_contained: bool = False) -> Path:
     """Build one FMU from a slave script.
 
     Parameters
@@ -199,6 +205,9 @@ def build_fmu(script: Path, out_dir: Path, front: Path | None = None) -> Path:
         Folder that receives ``<ModelName>.fmu``.
     front : pathlib.Path, optional
         The compiled native front (:func:`compile_front`); None keeps PythonFMU's binary.
+    self_contained : bool
+        Carry this Python, NumPy and SciPy in the FMU (:mod:`pan_fmu.fmi.runtime`), for hosts
+        on machines without Python; needs the front. The kernels then run uncompiled.
 
     Returns
     -------
@@ -208,19 +217,26 @@ def build_fmu(script: Path, out_dir: Path, front: Path | None = None) -> Path:
     Raises
     ------
     RuntimeError
-        If ``fmpy.validation.validate_fmu`` finds a problem in the result.
+        If ``fmpy.validation.validate_fmu`` finds a problem in the result, or
+        (:class:`pan_fmu.fmi.runtime.RuntimeUnavailable`) this Python cannot be carried.
     """
     from fmpy.validation import validate_fmu
 
+    if self_contained and front is None:
+        raise runtime.RuntimeUnavailable("a self-contained FMU needs the native front (a Linux "
+                                         "x86-64 machine with a C compiler cc)")
     out_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="panfmu_stage_") as stage:
         package = _stage_package(Path(stage))
         record = Path(stage) / PYTHON_RECORD
-        record.write_text(python_record())
-        fmu = FmuBuilder.build_FMU(script, dest=out_dir, project_files=[package, record],
-                                   canGetAndSetFMUstate=True, canSerializeFMUstate=True)
-    fmu = Path(fmu)
-    _repack(fmu, front, kernel_cache())
+        record.write_text(runtime.runtime_record() if self_contained else python_record())
+        fmu = Path(FmuBuilder.build_FMU(script, dest=out_dir, project_files=[package, record],
+                                        canGetAndSetFMUstate=True, canSerializeFMUstate=True))
+        if self_contained:  # no numba in the runtime: no kernel cache
+            carried = list(runtime.runtime_files(package_files(), Path(stage)))
+            _repack(fmu, front, [], carried)
+        else:
+            _repack(fmu, front, kernel_cache())
     problems = validate_fmu(str(fmu))
     if problems:
         raise RuntimeError(f"{fmu.name} is not valid: " + "; ".join(problems))

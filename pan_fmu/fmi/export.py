@@ -22,6 +22,7 @@ import tempfile
 from pathlib import Path
 
 from pan_fmu.fmi.build import build_fmu, compile_front
+from pan_fmu.fmi.runtime import RuntimeUnavailable
 from pan_fmu.vehicle import Vehicle, VehicleError, load_vehicle
 
 __all__ = ["export_allocator", "slave_script", "configure_export", "run_export"]
@@ -55,7 +56,8 @@ def slave_script(vehicle: Vehicle, origin: str) -> str:
 
 
 def export_allocator(
-    vehicle: str | Path | Vehicle, out_dir: str | Path, front: Path | None = None
+    vehicle: str | Path | Vehicle, out_dir: str | Path, front: Path | None = None,
+    self_contained: bool = False,
 ) -> Path:
     """Build the Allocator FMU of a vehicle into ``out_dir/<name>.fmu``.
 
@@ -68,6 +70,8 @@ def export_allocator(
     front : pathlib.Path, optional
         The compiled native front (:func:`pan_fmu.fmi.build.compile_front`); compiled here when
         not given.
+    self_contained : bool
+        Carry this Python, NumPy and SciPy in the FMU (:mod:`pan_fmu.fmi.runtime`).
 
     Returns
     -------
@@ -96,7 +100,7 @@ def export_allocator(
         front = front or compile_front(stage)
         sys.modules.pop(module, None)  # PythonFMU imports the script by module name...
         try:
-            built = build_fmu(script, stage / "fmu", front)
+            built = build_fmu(script, stage / "fmu", front, self_contained)
         finally:  # ...from its folder, which it leaves on sys.path: the FMU loads its own copy
             sys.modules.pop(module, None)
             while str(script.parent) in sys.path:
@@ -117,14 +121,20 @@ def configure_export(parser: argparse.ArgumentParser) -> None:
     allocator.add_argument("vehicle", type=Path, help="the vehicle file (TOML)")
     allocator.add_argument("--out", type=Path, default=Path("."),
                            help="folder for the FMU (default: the current folder)")
+    allocator.add_argument("--self-contained", action="store_true",
+                           help="carry this Python, NumPy and SciPy in the FMU, for machines "
+                           "without Python (docs/hosts.md)")
 
 
 def run_export(args: argparse.Namespace) -> int:
     """Export; print the FMU's path. A mistake in the vehicle file: one line, exit status 2."""
     try:
-        fmu = export_allocator(args.vehicle, args.out)
+        fmu = export_allocator(args.vehicle, args.out, self_contained=args.self_contained)
     except VehicleError as exc:
         print(f"pan-fmu export {args.kind}: error: {exc}", file=sys.stderr)
         return 2
+    except RuntimeUnavailable as exc:  # --self-contained with a Python that cannot be carried
+        print(f"pan-fmu export {args.kind}: error: {exc}", file=sys.stderr)
+        return 1
     print(fmu)
     return 0

@@ -4,17 +4,22 @@ Python's ``zipfile`` gives a member written from bytes the mode 0600, and one wr
 that file's mode (the umask of whoever made it): an FMU unpacked by one account would then be
 unreadable by another (a host running as a service user, a shared install). Every member is
 written here with an explicit Unix mode instead, which ``unzip`` and Python's ``zipfile``
-restore: 0755 for an FMU's binaries (``binaries/...``) and any shared library, 0644 for the
-rest.
+restore: 0755 for an FMU's binaries (``binaries/...``), any shared library (``.so``,
+``.so.1.0``, ...) and the programs of a ``bin/`` folder (a self-contained FMU's Python), 0644
+for the rest.
 
 Examples
 --------
 >>> member_mode("binaries/linux64/ScalarPlant.so"), member_mode("modelDescription.xml")
 (493, 420)
+>>> oct(member_mode("resources/python/lib/libpython3.11.so.1.0"))
+'0o755'
+
 """
 
 from __future__ import annotations
 
+import re
 import shutil
 import stat
 import time
@@ -27,14 +32,14 @@ __all__ = ["EXECUTABLE", "READABLE", "member_mode", "write_member", "write_file"
 EXECUTABLE = 0o755
 #: the mode of every other member: rw-r--r--
 READABLE = 0o644
-_LIBRARIES = (".so", ".dll", ".dylib")
+_EXECUTABLE = re.compile(r"^binaries/|\.(so(\.\d+)*|dll|dylib)$|(^|/)bin/[^/]+$")
 #: ``ZipInfo.create_system`` of Unix, whose mode bits ``unzip`` reads
 _UNIX = 3
 
 
 def member_mode(name: str) -> int:
     """The Unix mode of the archive member called ``name``."""
-    if name.startswith("binaries/") or name.endswith(_LIBRARIES):
+    if _EXECUTABLE.search(name):
         return EXECUTABLE
     return READABLE
 

@@ -48,6 +48,16 @@ typedef struct {
     char libpython[PATH_MAX];   /* the library that was loaded */
 } PythonChoice;
 
+/* A path of the build record as a path: a relative one names a file of the FMU's resources (the
+ * Python a self-contained FMU carries). */
+static void recorded_path(const char* resources, char* path, size_t size)
+{
+    if (path[0] == '/' || path[0] == '\0') return;
+    char relative[PATH_MAX];
+    snprintf(relative, sizeof(relative), "%s", path);
+    snprintf(path, size, "%s/%s", resources, relative);
+}
+
 /* Whether version ("3.12", "3.12.1 (main, ...)") is a CPython the FMUs run on. */
 static int supported(const char* version)
 {
@@ -149,6 +159,7 @@ static int choose_python(const char* resources, PythonChoice* py, char* error, s
     char record[PATH_MAX + 32];
     snprintf(record, sizeof(record), "%s/%s", resources, PYTHON_RECORD);
     char problem[PATH_MAX + 64];
+    int carried = 0; /* the Python is the one the FMU carries (a self-contained FMU) */
     int found = read_record(record, "version", py->built, sizeof(py->built));
     if (found <= 0) {
         record_problem(found, record, "version", problem, sizeof(problem));
@@ -174,9 +185,11 @@ static int choose_python(const char* resources, PythonChoice* py, char* error, s
             snprintf(error, size, "cannot read the Python executable: %s", problem);
             return 0;
         }
+        carried = py->executable[0] != '/';
+        recorded_path(resources, py->executable, sizeof(py->executable));
     }
-    errno = 0;
-    if (access(py->executable, X_OK) != 0 || !is_file(py->executable)) {
+    errno = 0; /* the Python an FMU carries is not run, only named: unpacked without its modes */
+    if ((!carried && access(py->executable, X_OK) != 0) || !is_file(py->executable)) {
         snprintf(error, size,
                  "Python %s (from %s) does not exist or is not executable (%s); set "
                  "PAN_FMU_PYTHON to a CPython 3.%d to 3.%d executable or environment that has "
@@ -238,8 +251,10 @@ static void* load_libpython(const char* resources, PythonChoice* py, char* error
         snprintf(record, sizeof(record), "%s/%s", resources, PYTHON_RECORD);
         const char* env = getenv("PAN_FMU_PYTHON");
         if ((env == NULL || env[0] == '\0')
-            && read_record(record, "libpython", recorded, sizeof(recorded)) > 0)
+            && read_record(record, "libpython", recorded, sizeof(recorded)) > 0) {
+            recorded_path(resources, recorded, sizeof(recorded));
             snprintf(candidates[count++], PATH_MAX, "%s", recorded);
+        }
         base_prefix(py, base, sizeof(base));
         snprintf(candidates[count++], PATH_MAX, "%s/lib/libpython%s.so.1.0", base, py->version);
         snprintf(candidates[count++], PATH_MAX, "%s/lib/x86_64-linux-gnu/libpython%s.so.1.0", base,
