@@ -157,15 +157,16 @@ def test_different_fmus_started_at_once_from_threads(host, runs, tmp_path, count
     """``count`` different FMUs, each in a thread of its own, their first fmi2Instantiate at the
     same instant (a barrier in the host), as a parallel master starts its slaves: one of them
     starts Python for the process, the others wait for it; 50 runs of 50 exit 0 with FMPy's
-    numbers. (Each FMU's binary has statics of its own, so the start-up must be serialised by
-    something no binary owns.)"""
+    numbers. (Each FMU's binary has statics of its own, so the start-up and the first imports
+    of the package must be serialised by something no binary owns.) The kernels run uncompiled
+    (``PAN_FMU_JIT=0``: the same numbers), which halves each run's start-up."""
     steps = 3
     names = list(runs)[:count]
     specs = [runs[name].spec(tmp_path / f"{name}.txt", steps=steps) for name in names]
     references = {name: runs[name].fmpy()[:steps] for name in names}
     failed = []
     for attempt in range(CONCURRENT_RUNS):
-        done = run_host(host, specs, "--threads")
+        done = run_host(host, specs, "--threads", env={**EMPTY_ENV, "PAN_FMU_JIT": "0"})
         if done.returncode != 0:
             failed.append((attempt, done.returncode, done.stderr[-500:]))
             continue

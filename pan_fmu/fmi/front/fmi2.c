@@ -96,11 +96,13 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;
     }
     pthread_mutex_lock(&load_lock);
+    int lock = process_lock(); /* the slave's modules are imported: one FMU at a time */
     native_bind(front, 0); /* what an earlier slave of this thread left is not the new one's */
     front->inner = inner(instanceName, fmuType, fmuGUID, location, &front->callbacks, visible,
                          fmi2True);
     release_python_state();
     if (front->inner != NULL) native_bind(front, 1);
+    process_unlock(lock);
     pthread_mutex_unlock(&load_lock);
     if (front->inner == NULL) {
         front_free(front);

@@ -10,7 +10,7 @@
  * and that NumPy and SciPy import, and releases the GIL. PythonFMU then finds a running
  * interpreter and never finalises it. In a Python host nothing of this happens. Search order and
  * messages: see choose_python() and load_libpython(); the start-up is serialised process-wide,
- * see startup_lock().
+ * see process_lock().
  */
 
 #define _GNU_SOURCE
@@ -296,16 +296,16 @@ void exception_text(const PythonAPI* api, char* out, size_t size)
     api->Clear(); /* what str() or the name may have raised */
 }
 
-/* The start-up lock of the process. Hosts load each FMU's binary RTLD_LOCAL, so every FMU has
+/* The process-wide lock of the fronts. Hosts load each FMU's binary RTLD_LOCAL, so every FMU has
  * its own statics and its own mutex: two FMUs instantiated at once by two threads would both be
- * inside Py_InitializeEx. Every front of every build therefore takes this lock, which belongs to
- * no binary, around the start-up: an exclusive flock(2) on the process's own /proc folder. Each
- * open of that folder is an open file description of its own, so two threads of one process
- * exclude each other; the folder is the process's (no other process contends), nothing is
- * created or left behind, and the kernel drops the lock if the process dies. Returns the
- * descriptor to pass to startup_unlock(), or -1 where /proc cannot be opened (the start-up then
- * has only the binary's own lock). */
-static int startup_lock(void)
+ * inside Py_InitializeEx, or importing the package at once (where Python hands one of them a
+ * module half initialised). Every front of every build therefore takes this lock, which belongs
+ * to no binary, around the start-up and around each instantiation: an exclusive flock(2) on the
+ * process's own /proc folder. Each open of that folder is an open file description of its own,
+ * so two threads of one process exclude each other; the folder is the process's (no other
+ * process contends), nothing is created or left behind, and the kernel drops the lock if the
+ * process dies. */
+int process_lock(void)
 {
     int lock = open("/proc/self", O_RDONLY | O_DIRECTORY | O_CLOEXEC);
     while (lock >= 0 && flock(lock, LOCK_EX) != 0) {
@@ -317,7 +317,7 @@ static int startup_lock(void)
     return lock;
 }
 
-static void startup_unlock(int lock)
+void process_unlock(int lock)
 {
     if (lock >= 0) close(lock); /* the lock goes with the last descriptor of its description */
 }
@@ -406,9 +406,9 @@ int python_bootstrap(const char* resources, char* error, size_t size)
     static int state = 0; /* 0 not tried, 1 running, -1 failed */
     static char failure[MESSAGE_SIZE];
     if (state == 0) {
-        int lock = startup_lock();
+        int lock = process_lock();
         state = start_python(resources, failure, sizeof(failure)) ? 1 : -1;
-        startup_unlock(lock);
+        process_unlock(lock);
     }
     if (state == -1) snprintf(error, size, "%s", failure);
     return state == 1;

@@ -82,9 +82,16 @@ typedef struct PythonAPI {
 /* Start Python in a host that has none, for the FMU whose resources folder is given. Returns 1
  * when Python is running (already, or now), 0 with a message in error; the outcome is
  * remembered by this binary. The fronts of any number of FMUs, of any build, may call it at once
- * from threads of their own: the start-up is serialised process-wide (see startup_lock() in
- * python.c). The caller serialises the calls of its own binary. */
+ * from threads of their own: the start-up is serialised process-wide (process_lock()). The
+ * caller serialises the calls of its own binary. */
 int python_bootstrap(const char* resources, char* error, size_t size);
+
+/* The lock of every front of every build in the process (see python.c), for the start-up and
+ * for each instantiation, which imports the FMU's modules: the descriptor to pass to
+ * process_unlock(), or -1 where /proc cannot be opened (the caller then has only its own
+ * binary's lock). Not reentrant. */
+int process_lock(void);
+void process_unlock(int lock);
 
 /* Python's C API in this process, for a Python that runs (the host's, or the one
  * python_bootstrap() started); NULL when it does not. The caller serialises the calls. */
