@@ -149,8 +149,11 @@ def test_memory_table_addresses_are_the_variables():
     assert len(table) == max(vessel.vars) + 1
     kinds = {vr: int(table["kind"][vr]) for vr in vessel.vars}
     assert {k & (MEMORY_REAL | MEMORY_INTEGER) for k in kinds.values()} >= {MEMORY_REAL}
-    fixed = [vr for vr, k in kinds.items() if k and not k & MEMORY_SETTABLE]
-    assert fixed and all(vr in vessel._fixed for vr in fixed)
+    unsettable = {vr for vr, k in kinds.items() if k and not k & MEMORY_SETTABLE}
+    settable_causality = {"input", "parameter"}
+    expected = {vr for vr, k in kinds.items() if k and (
+        vr in vessel._fixed or vessel.vars[vr].causality.name not in settable_causality)}
+    assert unsettable == expected and unsettable & vessel._fixed  # fixed ones and outputs
     for vr, kind in kinds.items():
         if kind & MEMORY_REAL:
             cell = ctypes.c_double.from_address(int(table["address"][vr]))

@@ -1,14 +1,14 @@
 """Self-contained FMUs (``--self-contained``) run on a machine where no Python is installed.
 
-An Allocator FMU exported with ``pan-fmu export allocator --self-contained`` and a model FMU
-built with ``build_fmu(..., self_contained=True)`` (the path of ``pan-fmu build
---self-contained``) carry their Python, NumPy, SciPy and DAQP. In a mount namespace where every
-Python installation of the machine is hidden (``tests/no_python.py``):
+An Allocator FMU exported with ``pan-fmu export allocator --self-contained`` carries its
+Python, NumPy, SciPy and DAQP (it is built by ``build_fmu(..., self_contained=True)``, the
+function ``pan-fmu build --self-contained`` builds every FMU with). In a mount namespace where
+every Python installation of the machine is hidden (``tests/no_python.py``):
 
-* the plain C host runs them with an empty environment, with FMPy's numbers bit for bit;
-* Ecos's command line runs the allocator FMU, with FMPy's numbers to its CSV's six decimals.
+* the plain C host runs it with an empty environment, with FMPy's numbers bit for bit;
+* Ecos's command line runs it, with FMPy's numbers to its CSV's six decimals.
 
-Their size and first-instance time (``host --first``) are printed (``pytest -s``).
+Its size and first-instance time (``host --first``) are printed (``pytest -s``).
 """
 
 from __future__ import annotations
@@ -25,8 +25,7 @@ from native_hosts import install_ecos, read_ecos_csv
 from no_python import no_python_skip, python_places, run_without_python
 from test_native_hosts import EMPTY_ENV, Run, compile_host, parse
 
-from pan_fmu.build import MODELS_DIR, ROOT
-from pan_fmu.fmi.build import build_fmu, compile_front
+from pan_fmu.build import ROOT
 from pan_fmu.fmi.runtime import RUNTIME_DIR
 
 pytestmark = pytest.mark.slow
@@ -35,8 +34,7 @@ STEPS = 10
 
 @pytest.fixture(scope="module")
 def built(tmp_path_factory) -> dict[str, Path]:
-    """The self-contained FMUs: the vessel's allocator (exported by the command line) and the
-    scalar plant."""
+    """The self-contained FMU of the vessel's allocator, exported by the command line."""
     out = tmp_path_factory.mktemp("self_contained")
     vehicle = ROOT / "examples" / "vehicles" / "paper_vessel.toml"
     command = Path(sys.executable).parent / "pan-fmu"
@@ -45,11 +43,8 @@ def built(tmp_path_factory) -> dict[str, Path]:
                           capture_output=True, text=True, check=False)
     assert done.returncode == 0, done.stderr
     allocator = Path(done.stdout.strip())
-    plant = build_fmu(MODELS_DIR / "panfmu_scalar_plant.py", out, compile_front(out),
-                      self_contained=True)
-    for fmu in (allocator, plant):
-        print(f"{fmu.name}: {fmu.stat().st_size / 2**20:.1f} MiB")
-    return {"allocator": allocator, "plant": plant}
+    print(f"{allocator.name}: {allocator.stat().st_size / 2**20:.1f} MiB")
+    return {"allocator": allocator}
 
 
 @pytest.fixture(scope="module")
@@ -86,7 +81,7 @@ def test_the_namespace_hides_every_python(hidden, tmp_path):
     assert done.returncode in (126, 127), done  # none to run (not the namespace's 97 either)
 
 
-@pytest.mark.parametrize("name", ["allocator", "plant"])
+@pytest.mark.parametrize("name", ["allocator"])
 def test_the_c_host_runs_it_without_python(built, hidden, tmp_path, name):
     host = compile_host(tmp_path / "host")
     unzip = Path(extract(str(built[name]), str(tmp_path / "fmu")))

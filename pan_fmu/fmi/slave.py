@@ -63,6 +63,9 @@ from pan_fmu.blocks import all_finite
 from pan_fmu.fmi.state import StateError, decode, encode
 from pan_fmu.units import UNITS, unit_definition
 
+#: what a host may set (FMI 2.0): inputs and parameters, never an output or a local
+_SETTABLE = (Fmi2Causality.input, Fmi2Causality.parameter)
+
 # An overflow in a block's NumPy arithmetic is reported by the FMU (its log names the output that
 # stopped being finite, BlockSlave.do_step), not as a RuntimeWarning printed in the host. A filter
 # costs nothing until a warning is raised, where np.errstate around each step cost about 2 us.
@@ -385,7 +388,8 @@ class BlockSlave(Fmi2Slave):
         for vr, (flat, position) in self._element_of.items():
             kind = _MEMORY_KINDS.get(flat.dtype, 0)
             if kind and flat.flags.c_contiguous and flat.flags.writeable:
-                settable = 0 if vr in self._fixed else MEMORY_SETTABLE
+                settable = (MEMORY_SETTABLE if vr not in self._fixed
+                            and self.vars[vr].causality in _SETTABLE else 0)
                 table[vr] = (flat.ctypes.data + position * flat.itemsize, kind | settable)
         return table.tobytes()
 
@@ -697,8 +701,14 @@ class BlockSlave(Fmi2Slave):
 
     def _set(self, call: str, vrs: list[int], values: list, kind: type) -> None:
         for variable, value in zip(self._variables(call, vrs, kind)[0], values, strict=False):
-            if variable is not None:
-                variable.setter(value)
+            if variable is None:
+                continue
+            if variable.causality not in _SETTABLE:
+                self.log(f"{call}: {variable.name} is an {variable.causality.name} (value "
+                         f"reference {variable.value_reference}): only inputs and parameters "
+                         "can be set", Fmi2Status.error)
+                continue
+            variable.setter(value)
 
     def get_real(self, vrs):
         return self._get("fmi2GetReal", vrs, Real, float, 0.0)

@@ -108,14 +108,17 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         front_free(front);
         return NULL;
     }
+    front->state = STATE_INSTANTIATED;
+    instance_made(front);
     return front;
 }
 
+/* An instance freed already, or not made here, is left alone (calls.c). */
 void fmi2FreeInstance(fmi2Component c)
 {
     Front* front = (Front*)c;
     fmi2FreeInstanceTYPE* inner = INNER(fmi2FreeInstance);
-    if (front == NULL) return;
+    if (front == NULL || !instance_freed(front)) return;
     if (inner != NULL) inner(front->inner);
     native_free(front);
     front_free(front);
@@ -133,15 +136,36 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
 
 #define C (((Front*)c)->inner)
 
-/* A getter or setter answered from the memory table when it can be (memory), else forwarded. */
-#define FORWARD_UNLESS(memory, name, params, args)                                      \
+/* A call allowed in states only, forwarded; then the instance is in state next, unless the
+ * call failed fatally (an instance stays usable after an fmi2Error). */
+#define FORWARD_IN(name, states, next, params, args)                                    \
     fmi2Status name params                                                              \
     {                                                                                   \
+        if (ALIVE(c) && !allowed((Front*)c, #name, states)) return fmi2Error;            \
+        fmi2Status status = forwarded_##name args;                                      \
+        if (ALIVE(c) && status <= fmi2Error) ((Front*)c)->state = (next);               \
+        return status;                                                                  \
+    }
+
+/* forwarded_<name>: the call forwarded, merging what the slave logged meanwhile */
+#define FORWARDED(name, params, args) \
+    static fmi2Status forwarded_##name params FORWARD_BODY(name, args)
+
+/* A getter or setter of nvr values: its arrays given, allowed in states, answered from the
+ * memory table when it can be (memory), else forwarded. */
+#define VARIABLES(memory, name, states, params, args)                                   \
+    fmi2Status name params                                                              \
+    {                                                                                   \
+        if (ALIVE(c) && !(given((Front*)c, #name, nvr, vr, v)                            \
+                          && allowed((Front*)c, #name, states)))                         \
+            return fmi2Error;                                                           \
         if (ALIVE(c) && memory((Front*)c, vr, nvr, v)) return fmi2OK;                   \
         FORWARD_BODY(name, args)                                                        \
     }
+#define NO_MEMORY(front, vr, nvr, v) 0
 
-/* PythonFMU's reset constructs a new Python slave: the old table goes, the new one is read. */
+/* PythonFMU's reset constructs a new Python slave: the old table goes, the new one is read;
+ * the instance is instantiated again. */
 fmi2Status fmi2Reset(fmi2Component c)
 {
     Front* front = (Front*)c;
@@ -152,61 +176,124 @@ fmi2Status fmi2Reset(fmi2Component c)
     native_bind(front, 0); /* as in fmi2Instantiate: what an earlier slave left goes */
     front->start_time = 0.0; /* the new slave's grid: BlockSlave.__init__ */
     front->has_grid = fmi2False;
+    front->stepped = fmi2False;
     front->worst = fmi2OK;
     fmi2Status status = merged(front, inner(C));
-    if (status <= fmi2Warning) native_bind(front, 1);
+    if (status <= fmi2Warning) {
+        native_bind(front, 1);
+        front->state = STATE_INSTANTIATED;
+    }
     pthread_mutex_unlock(&load_lock);
     return status;
 }
+
+FORWARDED(fmi2SetupExperiment,
+          (fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance, fmi2Real startTime,
+           fmi2Boolean stopTimeDefined, fmi2Real stopTime),
+          (C, toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime))
 
 /* The start of the grid of native steps, as the slave's setup_experiment sets its own. */
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
                                fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime)
 {
     if (ALIVE(c)) {
+        if (!allowed((Front*)c, "fmi2SetupExperiment", IN_INSTANTIATED)) return fmi2Error;
         ((Front*)c)->start_time = startTime;
         ((Front*)c)->has_grid = fmi2False;
     }
-    FORWARD_BODY(fmi2SetupExperiment,
-                 (C, toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime))
+    return forwarded_fmi2SetupExperiment(c, toleranceDefined, tolerance, startTime,
+                                         stopTimeDefined, stopTime);
 }
-FORWARD(fmi2EnterInitializationMode, (fmi2Component c), (C))
-FORWARD(fmi2ExitInitializationMode, (fmi2Component c), (C))
-FORWARD(fmi2Terminate, (fmi2Component c), (C))
-FORWARD_UNLESS(memory_get_real, fmi2GetReal,
-               (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real v[]),
-               (C, vr, nvr, v))
-FORWARD_UNLESS(memory_get_integer, fmi2GetInteger,
-               (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer v[]),
-               (C, vr, nvr, v))
-FORWARD(fmi2GetBoolean,
-        (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean v[]),
-        (C, vr, nvr, v))
-FORWARD(fmi2GetString,
-        (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String v[]),
-        (C, vr, nvr, v))
-FORWARD_UNLESS(memory_set_real, fmi2SetReal,
-               (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real v[]),
-               (C, vr, nvr, v))
-FORWARD_UNLESS(memory_set_integer, fmi2SetInteger,
-               (fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                const fmi2Integer v[]),
-               (C, vr, nvr, v))
-FORWARD(fmi2SetBoolean,
-        (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean v[]),
-        (C, vr, nvr, v))
-FORWARD(fmi2SetString,
-        (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String v[]),
-        (C, vr, nvr, v))
-FORWARD(fmi2GetFMUstate, (fmi2Component c, fmi2FMUstate* s), (C, s))
-FORWARD(fmi2SetFMUstate, (fmi2Component c, fmi2FMUstate s), (C, s))
-FORWARD(fmi2FreeFMUstate, (fmi2Component c, fmi2FMUstate* s), (C, s))
-FORWARD(fmi2SerializedFMUstateSize, (fmi2Component c, fmi2FMUstate s, size_t* size),
-        (C, s, size))
-FORWARD(fmi2SerializeFMUstate, (fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t size),
-        (C, s, b, size))
-FORWARD(fmi2DeSerializeFMUstate,
-        (fmi2Component c, const fmi2Byte b[], size_t size, fmi2FMUstate* s), (C, b, size, s))
+
+FORWARDED(fmi2EnterInitializationMode, (fmi2Component c), (C))
+FORWARDED(fmi2ExitInitializationMode, (fmi2Component c), (C))
+FORWARDED(fmi2Terminate, (fmi2Component c), (C))
+FORWARD_IN(fmi2EnterInitializationMode, IN_INSTANTIATED, STATE_INITIALIZATION,
+           (fmi2Component c), (c))
+FORWARD_IN(fmi2ExitInitializationMode, IN_INITIALIZATION, STATE_STEPPING, (fmi2Component c),
+           (c))
+FORWARD_IN(fmi2Terminate, IN_STEPPING, STATE_TERMINATED, (fmi2Component c), (c))
+
+#define SETTABLE (IN_INSTANTIATED | IN_INITIALIZATION | IN_STEPPING)
+VARIABLES(memory_get_real, fmi2GetReal, IN_ANY,
+          (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real v[]),
+          (C, vr, nvr, v))
+VARIABLES(memory_get_integer, fmi2GetInteger, IN_ANY,
+          (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer v[]),
+          (C, vr, nvr, v))
+VARIABLES(NO_MEMORY, fmi2GetBoolean, IN_ANY,
+          (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean v[]),
+          (C, vr, nvr, v))
+VARIABLES(NO_MEMORY, fmi2GetString, IN_ANY,
+          (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String v[]),
+          (C, vr, nvr, v))
+VARIABLES(memory_set_real, fmi2SetReal, SETTABLE,
+          (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real v[]),
+          (C, vr, nvr, v))
+VARIABLES(memory_set_integer, fmi2SetInteger, SETTABLE,
+          (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer v[]),
+          (C, vr, nvr, v))
+VARIABLES(NO_MEMORY, fmi2SetBoolean, SETTABLE,
+          (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean v[]),
+          (C, vr, nvr, v))
+VARIABLES(NO_MEMORY, fmi2SetString, SETTABLE,
+          (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String v[]),
+          (C, vr, nvr, v))
+
+/* A call whose pointer argument (what) must not be NULL, forwarded. */
+#define FORWARD_GIVEN(name, pointer, what, params, args)                                \
+    fmi2Status name params                                                              \
+    {                                                                                   \
+        if (ALIVE(c) && !not_null((Front*)c, #name, pointer, what)) return fmi2Error;    \
+        FORWARD_BODY(name, args)                                                        \
+    }
+
+FORWARD_GIVEN(fmi2GetFMUstate, s, "the place for the state", (fmi2Component c, fmi2FMUstate* s),
+              (C, s))
+FORWARD_GIVEN(fmi2SetFMUstate, s, "the state", (fmi2Component c, fmi2FMUstate s), (C, s))
+FORWARDED(fmi2FreeFMUstate, (fmi2Component c, fmi2FMUstate* s), (C, s))
+
+/* Freeing no state (*s NULL) does nothing, as FMI has it. */
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate* s)
+{
+    if (ALIVE(c) && !not_null((Front*)c, "fmi2FreeFMUstate", s, "the state's place"))
+        return fmi2Error;
+    if (ALIVE(c) && *s == NULL) return fmi2OK;
+    return forwarded_fmi2FreeFMUstate(c, s);
+}
+
+FORWARDED(fmi2SerializedFMUstateSize, (fmi2Component c, fmi2FMUstate s, size_t* size),
+          (C, s, size))
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t* size)
+{
+    if (ALIVE(c) && !(not_null((Front*)c, "fmi2SerializedFMUstateSize", s, "the state")
+                      && not_null((Front*)c, "fmi2SerializedFMUstateSize", size, "size")))
+        return fmi2Error;
+    return forwarded_fmi2SerializedFMUstateSize(c, s, size);
+}
+
+FORWARDED(fmi2SerializeFMUstate, (fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t size),
+          (C, s, b, size))
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t size)
+{
+    if (ALIVE(c) && !(not_null((Front*)c, "fmi2SerializeFMUstate", s, "the state")
+                      && not_null((Front*)c, "fmi2SerializeFMUstate", size ? b : "", "the bytes")))
+        return fmi2Error;
+    return forwarded_fmi2SerializeFMUstate(c, s, b, size);
+}
+
+FORWARDED(fmi2DeSerializeFMUstate,
+          (fmi2Component c, const fmi2Byte b[], size_t size, fmi2FMUstate* s), (C, b, size, s))
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t size,
+                                   fmi2FMUstate* s)
+{
+    if (ALIVE(c) && !(not_null((Front*)c, "fmi2DeSerializeFMUstate", size ? b : "", "the bytes")
+                      && not_null((Front*)c, "fmi2DeSerializeFMUstate", s,
+                                  "the place for the state")))
+        return fmi2Error;
+    return forwarded_fmi2DeSerializeFMUstate(c, b, size, s);
+}
+
 FORWARD(fmi2GetDirectionalDerivative,
         (fmi2Component c, const fmi2ValueReference vu[], size_t nu, const fmi2ValueReference vk[],
          size_t nk, const fmi2Real dvk[], fmi2Real dvu[]),
@@ -219,31 +306,34 @@ FORWARD(fmi2GetRealOutputDerivatives,
         (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer order[],
          fmi2Real v[]),
         (C, vr, nvr, order, v))
-/* A step of a slave that offered its step is made by the front (step.c). */
+
+/* A step of a slave that offered its step is made by the front (step.c), once initialised. */
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior)
 {
+    if (ALIVE(c) && !allowed((Front*)c, "fmi2DoStep", IN_STEPPING)) return fmi2Error;
     if (ALIVE(c) && ((Front*)c)->native != NULL) return native_step((Front*)c, t, h);
     FORWARD_BODY(fmi2DoStep, (C, t, h, noSetPrior))
 }
 
 FORWARD(fmi2CancelStep, (fmi2Component c), (C))
-FORWARD(fmi2GetStatus, (fmi2Component c, const fmi2StatusKind s, fmi2Status* v), (C, s, v))
+FORWARD_GIVEN(fmi2GetStatus, v, "the value's place",
+              (fmi2Component c, const fmi2StatusKind s, fmi2Status* v), (C, s, v))
 
 /* After a native step the front knows the last successful time, PythonFMU does not. */
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real* v)
 {
-    if (ALIVE(c) && ((Front*)c)->stepped && s == fmi2LastSuccessfulTime && v != NULL) {
+    if (ALIVE(c) && !not_null((Front*)c, "fmi2GetRealStatus", v, "the value's place"))
+        return fmi2Error;
+    if (ALIVE(c) && ((Front*)c)->stepped && s == fmi2LastSuccessfulTime) {
         *v = ((Front*)c)->last_time;
         return fmi2OK;
     }
     FORWARD_BODY(fmi2GetRealStatus, (C, s, v))
 }
 
-FORWARD(fmi2GetIntegerStatus, (fmi2Component c, const fmi2StatusKind s, fmi2Integer* v),
-        (C, s, v))
-
-FORWARD(fmi2GetBooleanStatus, (fmi2Component c, const fmi2StatusKind s, fmi2Boolean* v),
-        (C, s, v))
-
-FORWARD(fmi2GetStringStatus, (fmi2Component c, const fmi2StatusKind s, fmi2String* v),
-        (C, s, v))
+FORWARD_GIVEN(fmi2GetIntegerStatus, v, "the value's place",
+              (fmi2Component c, const fmi2StatusKind s, fmi2Integer* v), (C, s, v))
+FORWARD_GIVEN(fmi2GetBooleanStatus, v, "the value's place",
+              (fmi2Component c, const fmi2StatusKind s, fmi2Boolean* v), (C, s, v))
+FORWARD_GIVEN(fmi2GetStringStatus, v, "the value's place",
+              (fmi2Component c, const fmi2StatusKind s, fmi2String* v), (C, s, v))

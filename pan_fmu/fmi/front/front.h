@@ -1,8 +1,9 @@
 /*
  * front.h: what the files of the FMI 2.0 front share. The front (fmi2.c) stands in front of
  * PythonFMU's binary (inner.c), which it loads once Python runs (python.h); it turns what the
- * slave logs into statuses (status.c), answers the getters and setters from the slave's memory
- * table (memory.c) and makes the steps by the slave's step plan (step.c).
+ * slave logs into statuses (status.c), refuses the host's mistakes (calls.c), answers the
+ * getters and setters from the slave's memory table (memory.c) and makes the steps by the
+ * slave's step plan (step.c).
  */
 #ifndef PAN_FMU_FRONT_H
 #define PAN_FMU_FRONT_H
@@ -51,7 +52,17 @@ typedef struct NativeStep {
     uint64_t* stage;      /* one slot per output element: the values, until all are checked */
 } NativeStep;
 
-typedef struct {
+/* The FMI 2.0 co-simulation states the front tracks (calls.c), and masks of them */
+enum { STATE_INSTANTIATED, STATE_INITIALIZATION, STATE_STEPPING, STATE_TERMINATED };
+enum {
+    IN_INSTANTIATED = 1 << STATE_INSTANTIATED,
+    IN_INITIALIZATION = 1 << STATE_INITIALIZATION,
+    IN_STEPPING = 1 << STATE_STEPPING,
+    IN_TERMINATED = 1 << STATE_TERMINATED,
+    IN_ANY = IN_INSTANTIATED | IN_INITIALIZATION | IN_STEPPING | IN_TERMINATED,
+};
+
+typedef struct Front {
     fmi2Component inner;
     char* name; /* the instance name, for the messages of native steps */
     MemoryEntry* memory; /* the slave's memory table, or NULL: every call goes through Python */
@@ -69,6 +80,8 @@ typedef struct {
     fmi2Status worst;
     fmi2Boolean fatal; /* the inner instance was destroyed by PythonFMU */
     char alias[PATH_MAX]; /* a folder holding a link to the resources, or "" */
+    int state;            /* STATE_* */
+    struct Front* next_live; /* the next live instance of this binary (calls.c) */
 } Front;
 
 /* inner.c: PythonFMU's binary, loaded once per process beside the front's own */
@@ -84,6 +97,27 @@ fmi2Status merged(Front* front, fmi2Status status);
 fmi2Status refused(Front* front, const char* call);
 void host_log(const fmi2CallbackFunctions* functions, fmi2String instanceName,
               const char* format, ...);
+void host_mistake(Front* front, const char* format, ...);
+
+/* calls.c: the host's mistakes. allowed(), given() and not_null() are 1 when the call may go
+ * on, else they log why and are 0. */
+int refuse_state(Front* front, const char* call, unsigned states);
+int refuse_arrays(Front* front, const char* call, size_t n);
+int refuse_null(Front* front, const char* call, const char* what);
+static inline int allowed(Front* front, const char* call, unsigned states)
+{
+    return (states & (1u << front->state)) || refuse_state(front, call, states);
+}
+static inline int given(Front* front, const char* call, size_t n, const void* a, const void* b)
+{
+    return n == 0 || (a != NULL && b != NULL) || refuse_arrays(front, call, n);
+}
+static inline int not_null(Front* front, const char* call, const void* p, const char* what)
+{
+    return p != NULL || refuse_null(front, call, what);
+}
+void instance_made(Front* front);
+int instance_freed(Front* front); /* 0 if it was not live */
 
 /* memory.c: the slave's memory table and step plan, and the variables without Python */
 void native_bind(Front* front, int keep);

@@ -37,14 +37,23 @@ fmi2Status merged(Front* front, fmi2Status status)
     return status;
 }
 
+/* Log a mistake of the host (fmi2Error) in a call to the instance front. */
+void host_mistake(Front* front, const char* format, ...)
+{
+    if (front->host->logger == NULL) return;
+    char message[MESSAGE_SIZE];
+    va_list args;
+    va_start(args, format);
+    vsnprintf(message, sizeof(message), format, args);
+    va_end(args);
+    front->host->logger(front->host->componentEnvironment, front->name, fmi2Error,
+                        "logStatusError", "%s", message);
+}
+
 /* The answer to a call after an fmi2Fatal: fmi2Error, logged. */
 fmi2Status refused(Front* front, const char* call)
 {
-    if (front->host->logger != NULL) {
-        front->host->logger(front->host->componentEnvironment, front->name, fmi2Error,
-                            "logStatusError", "%s refused: the instance failed fatally before",
-                            call);
-    }
+    host_mistake(front, "%s refused: the instance failed fatally before", call);
     return fmi2Error;
 }
 
