@@ -1,6 +1,7 @@
 """Host mistakes the front refuses with fmi2Error, where they crashed the host or were answered
 fmi2OK: NULL arrays and states, an instance freed twice, calls the FMI 2.0 co-simulation state
-machine does not allow, and setting an output.
+machine does not allow, and setting an output; and serialised states nested too deeply, which
+were fatal.
 
 Each case runs in a Python process of its own (FMPy's thin ctypes wrapper of the C API, which
 passes ``None`` as a NULL pointer), so that a crash is the case's failure, not the test run's;
@@ -70,6 +71,13 @@ if case == "null":
     out["deSerializeFMUstate state"] = status(fmu.fmi2DeSerializeFMUstate, c,
                                               (ctypes.c_char * 2)(), 2, None)
     out["freeFMUstate of none"] = status(fmu.fmi2FreeFMUstate, c, ctypes.byref(ctypes.c_void_p()))
+    nested = b"[" * 100000 + b"]" * 100000  # 200 kB of JSON nested too deeply to read
+    out["setFMUstate of nested bytes"] = status(fmu.setFMUstate, fmu.deSerializeFMUstate(nested))
+    own = json.loads(bytes(fmu.serializeFMUstate(fmu.getFMUstate())))
+    deep = '{"$list": [' * 400 + "null" + "]}" * 400  # JSON reads it, decoding recurses too deep
+    crafted = json.dumps({**own, "block": "DEEP"}).replace('"DEEP"', deep).encode()
+    out["setFMUstate of a state nested deeply"] = status(fmu.setFMUstate,
+                                                         fmu.deSerializeFMUstate(crafted))
     fmu.doStep(0.0, H)  # still usable
     out["usable"] = 0
     fmu.terminate()

@@ -602,7 +602,7 @@ class BlockSlave(Fmi2Slave):
     def _set_fmu_state(self, state: dict[str, Any]) -> None:
         try:
             values, last_finite, block = self._read_state(state)
-        except StateError as exc:
+        except (StateError, RecursionError) as exc:  # a state nested deeper than Python recurses
             self.log(f"FMU state refused, the instance is unchanged: {exc}", Fmi2Status.error)
             return
         for name, value in values.items():
@@ -634,7 +634,7 @@ class BlockSlave(Fmi2Slave):
         :meth:`_set_fmu_state` refuses (raising here would make PythonFMU fail fatally)."""
         try:
             return json.loads(bytes(state).decode("utf-8"))
-        except (ValueError, TypeError) as exc:
+        except (ValueError, TypeError, RecursionError) as exc:  # too deeply nested: the last
             return {"invalid": f"not a serialised pan-fmu FMU state ({exc})"}
 
     # --- host calls -------------------------------------------------------------------------------
