@@ -151,16 +151,16 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
 #define FORWARDED(name, params, args) \
     static fmi2Status forwarded_##name params FORWARD_BODY(name, args)
 
-/* A getter or setter of nvr values: its arrays given, allowed in states, answered from the
- * memory table when it can be (memory), else forwarded. */
-#define VARIABLES(memory, name, states, params, args)                                   \
-    fmi2Status name params                                                              \
+/* A getter or setter of nvr values of type: its arrays given, allowed in states, answered from
+ * the memory table when it can be (memory), else forwarded. */
+#define VARIABLES(memory, name, states, type)                                           \
+    fmi2Status name(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, type v[]) \
     {                                                                                   \
         if (ALIVE(c) && !(given((Front*)c, #name, nvr, vr, v)                            \
                           && allowed((Front*)c, #name, states)))                         \
             return fmi2Error;                                                           \
         if (ALIVE(c) && memory((Front*)c, vr, nvr, v)) return fmi2OK;                   \
-        FORWARD_BODY(name, args)                                                        \
+        FORWARD_BODY(name, (C, vr, nvr, v))                                             \
     }
 #define NO_MEMORY(front, vr, nvr, v) 0
 
@@ -215,30 +215,14 @@ FORWARD_IN(fmi2ExitInitializationMode, IN_INITIALIZATION, STATE_STEPPING, (fmi2C
 FORWARD_IN(fmi2Terminate, IN_STEPPING, STATE_TERMINATED, (fmi2Component c), (c))
 
 #define SETTABLE (IN_INSTANTIATED | IN_INITIALIZATION | IN_STEPPING)
-VARIABLES(memory_get_real, fmi2GetReal, IN_ANY,
-          (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real v[]),
-          (C, vr, nvr, v))
-VARIABLES(memory_get_integer, fmi2GetInteger, IN_ANY,
-          (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer v[]),
-          (C, vr, nvr, v))
-VARIABLES(NO_MEMORY, fmi2GetBoolean, IN_ANY,
-          (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean v[]),
-          (C, vr, nvr, v))
-VARIABLES(NO_MEMORY, fmi2GetString, IN_ANY,
-          (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String v[]),
-          (C, vr, nvr, v))
-VARIABLES(memory_set_real, fmi2SetReal, SETTABLE,
-          (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real v[]),
-          (C, vr, nvr, v))
-VARIABLES(memory_set_integer, fmi2SetInteger, SETTABLE,
-          (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer v[]),
-          (C, vr, nvr, v))
-VARIABLES(NO_MEMORY, fmi2SetBoolean, SETTABLE,
-          (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean v[]),
-          (C, vr, nvr, v))
-VARIABLES(NO_MEMORY, fmi2SetString, SETTABLE,
-          (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String v[]),
-          (C, vr, nvr, v))
+VARIABLES(memory_get_real, fmi2GetReal, IN_ANY, fmi2Real)
+VARIABLES(memory_get_integer, fmi2GetInteger, IN_ANY, fmi2Integer)
+VARIABLES(NO_MEMORY, fmi2GetBoolean, IN_ANY, fmi2Boolean)
+VARIABLES(NO_MEMORY, fmi2GetString, IN_ANY, fmi2String)
+VARIABLES(memory_set_real, fmi2SetReal, SETTABLE, const fmi2Real)
+VARIABLES(memory_set_integer, fmi2SetInteger, SETTABLE, const fmi2Integer)
+VARIABLES(NO_MEMORY, fmi2SetBoolean, SETTABLE, const fmi2Boolean)
+VARIABLES(NO_MEMORY, fmi2SetString, SETTABLE, const fmi2String)
 
 /* A call whose pointer argument (what) must not be NULL, forwarded. */
 #define FORWARD_GIVEN(name, pointer, what, params, args)                                \
