@@ -152,7 +152,6 @@ fmu = FMU2Slave(guid=md.guid, unzipDirectory=sys.argv[2],
                 modelIdentifier=md.coSimulation.modelIdentifier, instanceName="x")
 fmu.instantiate(loggingOn=True)
 fmu.setupExperiment(startTime=0.0)
-fmu.terminate()
 fmu.freeInstance()
 """
 
