@@ -186,6 +186,7 @@ static int choose_python(const char* resources, PythonChoice* py, char* error, s
             return 0;
         }
         carried = py->executable[0] != '/';
+        if (carried) snprintf(py->origin, sizeof(py->origin), "the Python this FMU carries");
         recorded_path(resources, py->executable, sizeof(py->executable));
     }
     errno = 0; /* the Python an FMU carries is not run, only named: unpacked without its modes */
