@@ -11,12 +11,16 @@ gives the same numbers, only slower.
 
 Inside an FMU (the copy of this package in ``<fmu>/resources/pan_fmu``) the kernels are compiled
 only if the FMU carries their cache files (:func:`cache_files`, shipped by the build) and the
-cache was made for this host's numba and CPU (:func:`cache_target`, recorded beside it in
-:data:`CACHE_RECORD`): numba then loads them in a fraction of a second, where compiling them
+cache was made for this host's numba, Python and CPU (:func:`cache_target`, recorded beside it
+in :data:`CACHE_RECORD`): numba then loads them in a fraction of a second, where compiling them
 again on every load would take tens of seconds. Otherwise the FMU runs the kernels uncompiled
 (the same numbers, slower), unless ``PAN_FMU_JIT=1`` is set, which compiles them on their first
-call. A host that has imported the installed ``pan_fmu`` first (our master, the campaign
-workers) runs the FMUs on its own, compiled kernels.
+call. An FMU whose folder this process cannot write (unpacked by another account, a read-only
+mount) loads the cache it carries in place and writes nothing, neither there nor in a home or
+cache folder (:func:`_shipped_cache`). A host that has imported the installed ``pan_fmu`` first
+(our master, the campaign workers) runs the FMUs on its own, compiled kernels. Every slave of
+an FMU logs (fmi2OK) :data:`KERNELS_NOTE`, how the kernels run and why, when they are not
+simply compiled.
 
 Linear algebra inside a kernel goes through :data:`eigh`, :data:`svd` and :data:`solve`: numba's
 ``np.linalg`` when compiled, :mod:`pan_fmu.lapack` (NumPy's gufuncs without their
@@ -26,6 +30,7 @@ wrappers) when not; both call the same LAPACK drivers (``syevd``, ``gesdd``, ``g
 from __future__ import annotations
 
 import os
+import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
@@ -33,10 +38,12 @@ import numpy as np
 
 from pan_fmu import lapack
 
-__all__ = ["COMPILED", "CACHE_RECORD", "jit", "cache_files", "cache_target", "eigh", "svd",
-           "solve"]
+__all__ = ["COMPILED", "CACHE_RECORD", "KERNELS_NOTE", "jit", "cache_files", "cache_target",
+           "eigh", "svd", "solve"]
 
 PACKAGE = Path(__file__).resolve().parent
+#: whether this is an FMU's copy of the package (``<fmu>/resources/pan_fmu``)
+IN_FMU = PACKAGE.parent.name == "resources"
 
 #: the file, beside this module in an FMU's copy of the package, naming the target of its cache
 CACHE_RECORD = "kernel_cache.txt"
@@ -46,45 +53,135 @@ JITTED: list = []
 
 
 def cache_target() -> str:
-    """What a numba cache is valid for: numba's version and the LLVM target (triple, CPU name,
-    CPU features) it compiles for here. Imports numba (ImportError without it)."""
+    """What a numba cache is valid for: numba's version, the Python minor version (numba keeps a
+    cache per version) and the LLVM target (triple, CPU name, CPU features) it compiles for
+    here. Imports numba (ImportError without it)."""
+    import sys
+
     import numba
     from numba.core.registry import cpu_target
 
     triple, cpu, features = cpu_target.target_context.codegen().magic_tuple()
-    return f"numba {numba.__version__}\ntriple {triple}\ncpu {cpu}\nfeatures {features}\n"
+    python = f"{sys.version_info.major}.{sys.version_info.minor}"
+    return (f"numba {numba.__version__}\npython {python}\ntriple {triple}\ncpu {cpu}\n"
+            f"features {features}\n")
 
 
-def _jit_default() -> str:
-    """"1"; inside an FMU's resources "1" only if they carry a kernel cache made for this host's
-    numba and CPU, else "0" (module docstring)."""
-    if PACKAGE.parent.name != "resources":
-        return "1"
-    record = PACKAGE / CACHE_RECORD
+def _target_summary(target: str) -> str:
+    """numba, Python and CPU of a :func:`cache_target` text, for a message."""
+    fields = dict(line.split(" ", 1) for line in target.splitlines() if " " in line)
+    return (f"numba {fields.get('numba', '?')}, Python {fields.get('python', '?')}, "
+            f"CPU {fields.get('cpu', '?')}")
+
+
+def _cache_problem() -> str | None:
+    """Why the kernel cache of this FMU's copy of the package cannot serve here; None if it can
+    (it was made for this host's numba, Python and CPU)."""
     try:
-        return "1" if record.read_text() == cache_target() else "0"
-    except Exception:  # no cache shipped, no numba, or a numba that cannot start: uncompiled
-        return "0"
+        shipped = (PACKAGE / CACHE_RECORD).read_text()
+    except OSError:
+        return "the FMU carries no kernel cache"
+    try:
+        here = cache_target()
+    except ImportError:
+        return "numba is not installed here"
+    except Exception as error:  # a numba that cannot start
+        return f"numba cannot start here ({error})"
+    if shipped != here:
+        return (f"the FMU's kernel cache was made for {_target_summary(shipped)}, this host has "
+                f"{_target_summary(here)}")
+    return None
 
 
+def _writable(folder: Path) -> bool:
+    """Whether this process can write into ``folder`` (made if missing), tested as numba tests
+    its cache folders: with a temporary file."""
+    try:
+        folder.mkdir(exist_ok=True)
+        tempfile.TemporaryFile(dir=folder).close()
+    except OSError:
+        return False
+    return True
+
+
+def _shipped_cache() -> type | None:
+    """The numba cache of the kernels in an FMU whose folder this process cannot write; None
+    where it can (numba's own cache beside each module, as outside an FMU).
+
+    numba caches a function only where it can write: beside its module, else in a home or
+    cache folder, else nowhere, and then refuses to compile it at all ("no locator
+    available"). The returned class (a ``numba.core.caching.FunctionCache``) reads the cache
+    the FMU carries in place, from each module's ``__pycache__``, and never writes: a
+    signature it lacks is compiled in memory for this process only.
+
+    Raises
+    ------
+    ImportError
+        If this numba lacks the classes it builds on: the kernels then run uncompiled.
+    """
+    if _writable(PACKAGE / "__pycache__"):
+        return None
+    try:
+        from numba.core.caching import CompileResultCacheImpl, FunctionCache, InTreeCacheLocator
+    except ImportError as error:
+        raise ImportError(f"a read-only FMU folder and numba without {error.name}: the kernels "
+                          "run uncompiled") from error
+
+    class ShippedLocator(InTreeCacheLocator):
+        """The ``__pycache__`` beside the module, read only (a kernel without a cache there,
+        one that only other kernels call, is a miss)."""
+
+        def ensure_cache_path(self) -> None:
+            return None
+
+    class ShippedImpl(CompileResultCacheImpl):
+        _locator_classes = [ShippedLocator]
+
+    class ShippedCache(FunctionCache):
+        """Loads what the FMU carries; saves nothing."""
+
+        _impl_class = ShippedImpl
+
+        def save_overload(self, sig, data) -> None:
+            return None
+
+    return ShippedCache
+
+
+#: inside an FMU, how its kernels run here when not simply compiled (every slave logs it), or ""
+KERNELS_NOTE = ""
 try:
-    if (os.environ.get("PAN_FMU_JIT") or _jit_default()) == "0":
-        raise ImportError("PAN_FMU_JIT=0: the kernels run uncompiled")
+    _CHOICE = os.environ.get("PAN_FMU_JIT")
+    if _CHOICE == "0":
+        raise ImportError("PAN_FMU_JIT=0")
+    _PROBLEM = _cache_problem() if IN_FMU and _CHOICE != "1" else None
+    if _PROBLEM is not None:
+        raise ImportError(_PROBLEM)
     from numba import config as _numba_config
     from numba import njit as _njit
 
     if _numba_config.DISABLE_JIT:
-        raise ImportError("NUMBA_DISABLE_JIT=1: the kernels run uncompiled")
+        raise ImportError("NUMBA_DISABLE_JIT=1")
+    _SHIPPED = _shipped_cache() if IN_FMU else None
+    if _SHIPPED is not None:
+        KERNELS_NOTE = ("the kernels load from the FMU's cache in place: its folder cannot be "
+                        "written here")
 
     def jit(func: Callable) -> Callable:
         """Compile ``func`` with numba (cached on disk), or return it as it is without numba."""
-        dispatcher = _njit(cache=True, nogil=True)(func)
+        if _SHIPPED is None:
+            dispatcher = _njit(cache=True, nogil=True)(func)
+        else:  # numba's cache slot of the dispatcher, which cache=True would fill
+            dispatcher = _njit(nogil=True)(func)
+            dispatcher._cache = _SHIPPED(func)
         JITTED.append(dispatcher)
         return dispatcher
 
     COMPILED = True
     eigh, svd, solve = np.linalg.eigh, np.linalg.svd, np.linalg.solve
-except ImportError:
+except ImportError as _error:
+    if IN_FMU:
+        KERNELS_NOTE = f"the kernels run uncompiled (the same numbers, slower): {_error}"
 
     def jit(func: Callable) -> Callable:
         """Compile ``func`` with numba (cached on disk), or return it as it is without numba."""

@@ -40,8 +40,8 @@ EMPTY_ENV = {"PATH": "/usr/bin:/bin"}
 def compile_host(binary: Path) -> Path:
     """Compile the C host against FMPy's FMI 2.0 headers."""
     headers = Path(fmpy.__file__).parent / "c-code"
-    subprocess.run(["cc", "-O2", "-Wall", f"-I{headers}", str(HOST_SOURCE), "-o", str(binary),
-                    "-ldl"], check=True)
+    subprocess.run(["cc", "-O2", "-Wall", "-pthread", f"-I{headers}", str(HOST_SOURCE), "-o",
+                    str(binary), "-ldl"], check=True)
     return binary
 
 
@@ -147,6 +147,35 @@ def test_the_c_host_exits_0_run_after_run(host, runs, tmp_path):
     assert statuses == [0] * 20
 
 
+#: runs of the C host per number of FMUs started at once
+CONCURRENT_RUNS = 50
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("count", [2, 4, 8])
+def test_different_fmus_started_at_once_from_threads(host, runs, tmp_path, count):
+    """``count`` different FMUs, each in a thread of its own, their first fmi2Instantiate at the
+    same instant (a barrier in the host), as a parallel master starts its slaves: one of them
+    starts Python for the process, the others wait for it; 50 runs of 50 exit 0 with FMPy's
+    numbers. (Each FMU's binary has statics of its own, so the start-up and the first imports
+    of the package must be serialised by something no binary owns.) The kernels run uncompiled
+    (``PAN_FMU_JIT=0``: the same numbers), which halves each run's start-up."""
+    steps = 3
+    names = list(runs)[:count]
+    specs = [runs[name].spec(tmp_path / f"{name}.txt", steps=steps) for name in names]
+    references = {name: runs[name].fmpy()[:steps] for name in names}
+    failed = []
+    for attempt in range(CONCURRENT_RUNS):
+        done = run_host(host, specs, "--threads", env={**EMPTY_ENV, "PAN_FMU_JIT": "0"})
+        if done.returncode != 0:
+            failed.append((attempt, done.returncode, done.stderr[-500:]))
+            continue
+        results = parse(done.stdout)
+        for index, name in enumerate(names):
+            assert np.array_equal(results[index, 0], references[name]), (attempt, name)
+    assert not failed, f"{len(failed)} of {CONCURRENT_RUNS} runs failed, the first: {failed[0]}"
+
+
 @pytest.mark.parametrize("folder", ["x_\u00e9t\u00e9", "100%", "a%20b c", "%41%zz"])
 def test_unpack_folders_with_odd_names(host, runs, fmus, tmp_path, folder):
     """Non-ASCII characters, '%' (encoded or not) and spaces in the unpack folder's path."""
@@ -220,7 +249,8 @@ def _other_libpython() -> str | None:
 def test_another_minor_version_is_named(host, runs, tmp_path):
     library = _other_libpython()
     done = _instantiate_with(host, runs, tmp_path, PAN_FMU_LIBPYTHON=library)
-    _refused(done, library, f"built for Python {sys.version_info.major}.{sys.version_info.minor}")
+    version = f"{sys.version_info.major}.{sys.version_info.minor}"
+    _refused(done, library, "is Python", version)  # its own version and the Python's, or the range
 
 
 # --- host mistakes, through FMPy's thin wrapper of the C API -----------------------------------

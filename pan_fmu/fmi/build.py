@@ -5,12 +5,11 @@ A slave script holds one PythonFMU ``Fmi2Slave`` (a :class:`pan_fmu.fmi.slave.Bl
 resources (so the FMU needs only NumPy and SciPy in its Python), with FMU state get/set and
 serialisation declared, and with a record of the Python that built it
 (``resources/pan_fmu_python.txt``: executable, libpython, version). It then installs the native
-front ``front.c`` (compiled with the system C compiler) as the FMU's Linux binary, PythonFMU's own
-binary beside it, adds the compiled kernels' numba cache to the FMU's copy of the package
-(:func:`kernel_cache`, :mod:`pan_fmu.compiled`), and checks the result with
-``fmpy.validation.validate_fmu``. The front starts
-the recorded Python in a host process that has none (``PAN_FMU_PYTHON`` names another one; see
-the front's source and docs/hosts.md).
+front (the C files of ``front/``, compiled with the system C compiler) as the FMU's Linux binary,
+PythonFMU's own binary beside it, adds the compiled kernels' numba cache to the FMU's copy of the
+package (:func:`kernel_cache`, :mod:`pan_fmu.compiled`), and checks the result with
+``fmpy.validation.validate_fmu``. The front starts the recorded Python in a host process that
+has none (``PAN_FMU_PYTHON`` names another one; see the front's source and docs/hosts.md).
 
 :mod:`pan_fmu.build` builds every FMU of the project with it (``pan-fmu build``).
 """
@@ -31,22 +30,36 @@ import numpy as np
 from pythonfmu.builder import FmuBuilder
 
 from pan_fmu import compiled
+from pan_fmu.fmi import runtime
+from pan_fmu.fmi.members import write_file, write_member
 
-__all__ = ["build_fmu", "compile_front", "kernel_cache", "package_files", "PACKAGE_DIR",
-           "FRONT_SOURCE"]
+__all__ = ["build_fmu", "compile_front", "front_sources", "kernel_cache", "package_files",
+           "PACKAGE_DIR", "FRONT_DIR"]
 
 #: the ``pan_fmu`` package, whose Python sources travel in every FMU's resources
 PACKAGE_DIR = Path(__file__).resolve().parent.parent
-FRONT_SOURCE = Path(__file__).resolve().parent / "front.c"
+#: the native front's C files and headers (``fmi2.c`` holds the FMI functions)
+FRONT_DIR = Path(__file__).resolve().parent / "front"
 #: name under which PythonFMU's own binary is shipped beside the front
 INNER_BINARY = "pythonfmu-export.so"
+#: the platforms whose binaries an FMU carries: those the tests run (PythonFMU's others, its
+#: win64 binary without the front, are left out)
+PLATFORMS = ("linux64",)
 #: the record of the building Python in the FMU's resources, read by the front
 PYTHON_RECORD = "pan_fmu_python.txt"
+#: the oldest and newest CPython the front starts in a host without Python: the models are pure
+#: Python, the FMU carries the package, NumPy and SciPy come from that Python's environment
+SUPPORTED_PYTHONS = ((3, 10), (3, 13))
 
 
 def package_files() -> list[Path]:
     """The Python sources of ``pan_fmu`` that an FMU carries, in a stable order."""
     return sorted(PACKAGE_DIR.rglob("*.py"))
+
+
+def front_sources() -> list[Path]:
+    """The native front's C files and headers, in a stable order."""
+    return sorted(path for path in FRONT_DIR.iterdir() if path.suffix in (".c", ".h"))
 
 
 def kernel_cache() -> list[Path]:
@@ -89,7 +102,8 @@ def python_record() -> str:
     ``executable`` is this environment's interpreter as invoked (a virtual environment's
     ``bin/python``, not the base interpreter it links to, so that Python's start-up finds the
     environment's ``pyvenv.cfg`` and site-packages); ``libpython`` the shared library of the base
-    installation; ``version`` the minor version the FMU needs.
+    installation; ``version`` its major.minor (the front accepts any of
+    :data:`SUPPORTED_PYTHONS`).
 
     Examples
     --------
@@ -120,46 +134,67 @@ def compile_front(dest: Path) -> Path | None:
 
     output = dest / "front.so"
     headers = Path(fmpy.__file__).parent / "c-code"
-    names = [f'-DINNER_NAME="{INNER_BINARY}"', f'-DPYTHON_RECORD="{PYTHON_RECORD}"']
-    # -ffp-contract=off: no fused multiply-add, so the front's time grid is Python's to the bit
-    command = ["cc", "-shared", "-fPIC", "-O2", "-ffp-contract=off", "-Wall",
-               "-Wno-format-truncation", f"-I{headers}",
-               *names, str(FRONT_SOURCE), "-o", str(output), "-ldl", "-lpthread", "-lm"]
+    (_, oldest), (_, newest) = SUPPORTED_PYTHONS
+    names = [f'-DINNER_NAME="{INNER_BINARY}"', f'-DPYTHON_RECORD="{PYTHON_RECORD}"',
+             f"-DPYTHON_OLDEST={oldest}", f"-DPYTHON_NEWEST={newest}"]
+    sources = [str(path) for path in front_sources() if path.suffix == ".c"]
+    # -ffp-contract=off: no fused multiply-add, so the front's time grid is Python's to the bit;
+    # -fvisibility=hidden: the binary exports the FMI functions only
+    command = ["cc", "-shared", "-fPIC", "-O2", "-ffp-contract=off", "-fvisibility=hidden",
+               "-Wall", "-Wno-format-truncation", f"-I{headers}",
+               *names, *sources, "-o", str(output), "-ldl", "-lpthread", "-lm"]
     try:
         subprocess.run(command, check=True, capture_output=True, text=True)
     except (OSError, subprocess.CalledProcessError) as exc:
         detail = getattr(exc, "stderr", "") or exc
-        warnings.warn(f"cannot compile {FRONT_SOURCE.name} ({detail}); the FMUs keep "
+        warnings.warn(f"cannot compile the front in {FRONT_DIR} ({detail}); the FMUs keep "
                       "PythonFMU's binary alone (errors become fmi2Fatal)", stacklevel=2)
         return None
     return output
 
 
-def _repack(fmu: Path, front: Path | None, cache: list[Path]) -> None:
-    """Make ``front`` the FMU's Linux binary (PythonFMU's shipped beside it) and add the kernel
-    ``cache`` to its copy of the package (PythonFMU's packing leaves ``__pycache__`` out), with
-    the record of the numba and CPU it is for (:func:`pan_fmu.compiled.cache_target`)."""
+def _shipped(name: str) -> bool:
+    """Whether PythonFMU's member ``name`` stays in the FMU: all but the binaries of platforms
+    outside :data:`PLATFORMS`."""
+    parts = name.split("/")
+    return parts[0] != "binaries" or len(parts) < 3 or parts[1] in PLATFORMS
+
+
+def _repack(fmu: Path, front: Path | None, cache: list[Path],
+            carried: list[tuple[str, Path]] = ()) -> None:
+    """Make ``front`` the FMU's Linux binary (PythonFMU's shipped beside it), keep the binaries
+    of :data:`PLATFORMS` only, and add the kernel ``cache`` to its copy of the package
+    (PythonFMU's packing leaves ``__pycache__`` out), with the record of the numba, Python and
+    CPU it is for (:func:`pan_fmu.compiled.cache_target`), and the ``carried`` runtime's files
+    (member name, file; :mod:`pan_fmu.fmi.runtime`); every member readable by all
+    (:mod:`pan_fmu.fmi.members`)."""
     identifier = fmu.stem
     binary = f"binaries/linux64/{identifier}.so"
     rebuilt = fmu.with_suffix(".tmp")
     packing = zipfile.ZipFile(rebuilt, "w", zipfile.ZIP_DEFLATED)
     with zipfile.ZipFile(fmu) as source, packing as target:
         for item in source.infolist():
-            data = source.read(item)
+            if item.is_dir() or not _shipped(item.filename):
+                continue
             inner = front is not None and item.filename == binary
-            target.writestr(f"binaries/linux64/{INNER_BINARY}" if inner else item.filename, data)
+            write_member(target, f"binaries/linux64/{INNER_BINARY}" if inner else item.filename,
+                         source.read(item), date_time=item.date_time)
         if front is not None:
-            target.write(front, binary)
+            write_file(target, front, binary)
         for path in cache:  # stored, not deflated: twice the size, half the time to unpack,
             # and a master unpacks every FMU of its system for every run
-            target.write(path, f"resources/pan_fmu/{path.relative_to(PACKAGE_DIR).as_posix()}",
-                         compress_type=zipfile.ZIP_STORED)
+            name = f"resources/pan_fmu/{path.relative_to(PACKAGE_DIR).as_posix()}"
+            write_file(target, path, name, compress_type=zipfile.ZIP_STORED)
         if cache:
-            target.writestr(f"resources/pan_fmu/{compiled.CACHE_RECORD}", compiled.cache_target())
+            write_member(target, f"resources/pan_fmu/{compiled.CACHE_RECORD}",
+                         compiled.cache_target())
+        for name, path in carried:
+            write_file(target, path, name)
     rebuilt.replace(fmu)
 
 
-def build_fmu(script: Path, out_dir: Path, front: Path | None = None) -> Path:
+def build_fmu(script: Path, out_dir: Path, front: Path | None = None,
+              self_contained: bool = False) -> Path:
     """Build one FMU from a slave script.
 
     Parameters
@@ -170,6 +205,9 @@ def build_fmu(script: Path, out_dir: Path, front: Path | None = None) -> Path:
         Folder that receives ``<ModelName>.fmu``.
     front : pathlib.Path, optional
         The compiled native front (:func:`compile_front`); None keeps PythonFMU's binary.
+    self_contained : bool
+        Carry this Python, NumPy and SciPy in the FMU (:mod:`pan_fmu.fmi.runtime`), for hosts
+        on machines without Python; needs the front. The kernels then run uncompiled.
 
     Returns
     -------
@@ -179,19 +217,26 @@ def build_fmu(script: Path, out_dir: Path, front: Path | None = None) -> Path:
     Raises
     ------
     RuntimeError
-        If ``fmpy.validation.validate_fmu`` finds a problem in the result.
+        If ``fmpy.validation.validate_fmu`` finds a problem in the result, or
+        (:class:`pan_fmu.fmi.runtime.RuntimeUnavailable`) this Python cannot be carried.
     """
     from fmpy.validation import validate_fmu
 
+    if self_contained and front is None:
+        raise runtime.RuntimeUnavailable("a self-contained FMU needs the native front (a Linux "
+                                         "x86-64 machine with a C compiler cc)")
     out_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="panfmu_stage_") as stage:
         package = _stage_package(Path(stage))
         record = Path(stage) / PYTHON_RECORD
-        record.write_text(python_record())
-        fmu = FmuBuilder.build_FMU(script, dest=out_dir, project_files=[package, record],
-                                   canGetAndSetFMUstate=True, canSerializeFMUstate=True)
-    fmu = Path(fmu)
-    _repack(fmu, front, kernel_cache())
+        record.write_text(runtime.runtime_record() if self_contained else python_record())
+        fmu = Path(FmuBuilder.build_FMU(script, dest=out_dir, project_files=[package, record],
+                                        canGetAndSetFMUstate=True, canSerializeFMUstate=True))
+        if self_contained:  # no numba in the runtime: no kernel cache
+            carried = list(runtime.runtime_files(package_files(), Path(stage)))
+            _repack(fmu, front, [], carried)
+        else:
+            _repack(fmu, front, kernel_cache())
     problems = validate_fmu(str(fmu))
     if problems:
         raise RuntimeError(f"{fmu.name} is not valid: " + "; ".join(problems))

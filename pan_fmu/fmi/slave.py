@@ -12,8 +12,8 @@ observer, controller, allocator). :class:`BlockSlave` gives it
   value depends on;
 * parameter validation at ``exit_initialization_mode``: the block is built from the parameters,
   and a ``ValueError`` (wrong size, umin > umax, NaN, a forgetting factor outside (0, 1], ...)
-  becomes an error log naming the parameter. The FMU's binary front (``front.c``) turns an
-  error or warning logged during a call into that call's fmi2Error or fmi2Warning;
+  becomes an error log naming the parameter. The FMU's binary front (``pan_fmu/fmi/front/``)
+  turns an error or warning logged during a call into that call's fmi2Error or fmi2Warning;
 * safe steps: NaN or Inf inputs are replaced by the last finite value of that input (or handed to
   a block that reports them itself), with a warning naming the input and the time; a block that
   fails gives an error status, never an exception into the host (PythonFMU turns any Python
@@ -58,9 +58,13 @@ from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real, String
 
+from pan_fmu import compiled
 from pan_fmu.blocks import all_finite
 from pan_fmu.fmi.state import StateError, decode, encode
 from pan_fmu.units import UNITS, unit_definition
+
+#: what a host may set (FMI 2.0): inputs and parameters, never an output or a local
+_SETTABLE = (Fmi2Causality.input, Fmi2Causality.parameter)
 
 # An overflow in a block's NumPy arithmetic is reported by the FMU (its log names the output that
 # stopped being finite, BlockSlave.do_step), not as a RuntimeWarning printed in the host. A filter
@@ -227,6 +231,8 @@ class BlockSlave(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        if compiled.KERNELS_NOTE:  # how the FMU's kernels run in this host, when not compiled
+            self.log(compiled.KERNELS_NOTE)
         self.values: dict[str, np.ndarray] = {}
         self.units: dict[str, str] = {}
         self.output_dependencies: dict[str, tuple[str, ...]] = {}
@@ -382,7 +388,8 @@ class BlockSlave(Fmi2Slave):
         for vr, (flat, position) in self._element_of.items():
             kind = _MEMORY_KINDS.get(flat.dtype, 0)
             if kind and flat.flags.c_contiguous and flat.flags.writeable:
-                settable = 0 if vr in self._fixed else MEMORY_SETTABLE
+                settable = (MEMORY_SETTABLE if vr not in self._fixed
+                            and self.vars[vr].causality in _SETTABLE else 0)
                 table[vr] = (flat.ctypes.data + position * flat.itemsize, kind | settable)
         return table.tobytes()
 
@@ -477,7 +484,7 @@ class BlockSlave(Fmi2Slave):
 
     # --- the step as the native front makes it -----------------------------------------------
     #
-    # The front (pan_fmu/fmi/front.c) answers fmi2DoStep with these, so that the checks of a
+    # The front (pan_fmu/fmi/front/step.c) answers fmi2DoStep with these, so that the checks of a
     # step run in C: it puts (t, h) on the grid as _on_grid does, and checks that every input
     # element is finite; then front_step steps the block on plain copies of the inputs, and
     # the front checks the outputs and writes them in place when every element is finite and
@@ -595,7 +602,7 @@ class BlockSlave(Fmi2Slave):
     def _set_fmu_state(self, state: dict[str, Any]) -> None:
         try:
             values, last_finite, block = self._read_state(state)
-        except StateError as exc:
+        except (StateError, RecursionError) as exc:  # a state nested deeper than Python recurses
             self.log(f"FMU state refused, the instance is unchanged: {exc}", Fmi2Status.error)
             return
         for name, value in values.items():
@@ -627,7 +634,7 @@ class BlockSlave(Fmi2Slave):
         :meth:`_set_fmu_state` refuses (raising here would make PythonFMU fail fatally)."""
         try:
             return json.loads(bytes(state).decode("utf-8"))
-        except (ValueError, TypeError) as exc:
+        except (ValueError, TypeError, RecursionError) as exc:  # too deeply nested: the last
             return {"invalid": f"not a serialised pan-fmu FMU state ({exc})"}
 
     # --- host calls -------------------------------------------------------------------------------
@@ -694,8 +701,14 @@ class BlockSlave(Fmi2Slave):
 
     def _set(self, call: str, vrs: list[int], values: list, kind: type) -> None:
         for variable, value in zip(self._variables(call, vrs, kind)[0], values, strict=False):
-            if variable is not None:
-                variable.setter(value)
+            if variable is None:
+                continue
+            if variable.causality not in _SETTABLE:
+                self.log(f"{call}: {variable.name} is an {variable.causality.name} (value "
+                         f"reference {variable.value_reference}): only inputs and parameters "
+                         "can be set", Fmi2Status.error)
+                continue
+            variable.setter(value)
 
     def get_real(self, vrs):
         return self._get("fmi2GetReal", vrs, Real, float, 0.0)
