@@ -28,10 +28,10 @@ from pan_fmu.cosim import (
     Connection,
     CosimError,
     System,
-    master,
     pack_ssp,
     read_ssp,
     simulate,
+    slaves,
     stepper,
 )
 from pan_fmu.cosim.archive import check_members, unpacked
@@ -175,8 +175,10 @@ def test_failing_fmu_names_itself_the_call_and_the_time_and_keeps_the_rows(fmus,
     error = caught.value
     assert (error.component, error.call) == ("integ", "fmi2DoStep")
     assert error.time == pytest.approx(0.5)
-    assert str(error) == ("FMU 'integ': fmi2DoStep failed at t = 0.5 s: fmi2DoStep failed with "
-                          "status 2 (discard).; FMU log: refusing to step at t = 0.5")
+    assert str(error).startswith(
+        "FMU 'integ': fmi2DoStep failed at t = 0.5 s: fmi2DoStep failed with status 4 (fatal).; "
+        "FMU log: refusing to step at t = 0.5 | ")
+    assert error.result.messages[0] == ("integ", 0, "logAll", "refusing to step at t = 0.5")
     x, _ = reference_loop(2.0, -0.5, 5, False)
     np.testing.assert_allclose(error.result["integ.x"], x, atol=1e-15)
 
@@ -201,7 +203,7 @@ def test_no_fmi_call_after_fmi2fatal(fmus, monkeypatch):
         log = calls.setdefault(instanceName, [])
         return FMU2Slave(*args, instanceName=instanceName, fmiCallLogger=log.append, **kwargs)
 
-    monkeypatch.setattr(master, "FMU2Slave", logged)
+    monkeypatch.setattr(slaves, "FMU2Slave", logged)
     system = loop(fmus)
     bad = System("init", (system.components[1],
                           Component("integ", fmus["Integrator"], {"k": float("nan")})),
@@ -263,7 +265,7 @@ fmu.setDebugLogging(True, [])
 fmu.setupExperiment(startTime=0.0)
 fmu.enterInitializationMode()
 fmu.exitInitializationMode()
-fmu.setReal([v.valueReference for v in md.modelVariables if v.name == "fail_time"], [0.0])
+fmu.setReal([v.valueReference for v in md.modelVariables if v.name == "discard_time"], [0.0])
 try:
     fmu.doStep(0.0, 0.1)  # logs its refusal, then answers fmi2Discard
 except Exception as error:
@@ -273,7 +275,7 @@ print("still running")
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
                           timeout=120)
     assert done.returncode == 0, done.stderr[-2000:]
-    assert "refusing to step at t = 0.0" in done.stdout and "still running" in done.stdout
+    assert "discarding the step from t = 0.0" in done.stdout and "still running" in done.stdout
 
 
 def test_ssp_round_trip_keeps_structure_parameters_and_experiment(fmus, tmp_path):

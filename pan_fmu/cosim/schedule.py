@@ -83,6 +83,54 @@ def gauss_seidel_order(
     return order
 
 
+def algebraic_loops(
+    names: Sequence[str],
+    connections: Sequence[Connection],
+    dependencies: Mapping[str, Dependencies],
+) -> list[list[Connection]]:
+    """Every algebraic loop of the system: one loop of forced links (direct feedthrough) per
+    group of components that such links tie together, in system order.
+
+    Examples
+    --------
+    >>> links = [Connection("a", "y", "b", "u"), Connection("b", "y", "a", "u")]
+    >>> deps = {"a": {"y": frozenset({"u"})}, "b": {"y": None}}
+    >>> [str(c) for c in algebraic_loops(["a", "b"], links, deps)[0]]
+    ['b.y -> a.u', 'a.y -> b.u']
+    """
+    forced = [c for c in connections
+              if feeds_through(dependencies[c.end_component], c.end_variable)]
+    remaining = list(names)
+    while True:  # take away every component that no forced link reaches from a remaining one
+        ready = [n for n in remaining if not any(c.end_component == n and c.start_component in
+                                                 remaining for c in forced)]
+        if not ready:
+            break
+        remaining = [n for n in remaining if n not in ready]
+    while True:  # ... and every one that reaches no remaining one
+        ready = [n for n in remaining if not any(c.start_component == n and c.end_component in
+                                                 remaining for c in forced)]
+        if not ready:
+            break
+        remaining = [n for n in remaining if n not in ready]
+    loops = []
+    while remaining:
+        loop = _find_loop(remaining, forced)
+        loops.append(loop)
+        members = {c.end_component for c in loop}
+        reach = set(members)  # the whole group tied to this loop (both ways) is reported once
+        grown = True
+        while grown:
+            more = {c.end_component for c in forced if c.start_component in reach
+                    and c.end_component in remaining} | {
+                c.start_component for c in forced if c.end_component in reach
+                and c.start_component in remaining}
+            grown = not more <= reach
+            reach |= more
+        remaining = [n for n in remaining if n not in reach]
+    return loops
+
+
 def _find_loop(names: Sequence[str], forced: Sequence[Connection]) -> list[Connection]:
     """A cycle of forced links among ``names`` (each of which has a forced predecessor)."""
     incoming = {n: next(c for c in forced if c.end_component == n and c.start_component in names)

@@ -15,6 +15,7 @@
  */
 
 #include <stddef.h>
+#include <stdint.h>
 #include <string.h>
 
 #include "fmi2Functions.h"
@@ -57,11 +58,11 @@ typedef struct {
 
 typedef struct {
     double* bus;        /* the real bus */
-    fmi2Integer* discrete; /* the discrete bus (int32) */
+    int64_t* discrete;  /* the discrete bus: integers and booleans */
     size_t n_bus, n_discrete;
     double* times;      /* the recorder's rows */
     double* reals;
-    fmi2Integer* discretes;
+    int64_t* discretes;
 } Buses;
 
 #define CHECK(call_id, expression)                                           \
@@ -124,7 +125,7 @@ int pan_cosim_steps(const Member* members, long n_members, int gauss_seidel, dou
         if (b->n_bus) memcpy(b->reals + row * b->n_bus, b->bus, b->n_bus * sizeof(double));
         if (b->n_discrete)
             memcpy(b->discretes + row * b->n_discrete, b->discrete,
-                   b->n_discrete * sizeof(fmi2Integer));
+                   b->n_discrete * sizeof(int64_t));
     }
     return 1;
 }

@@ -1,12 +1,20 @@
 """The structure of a co-simulated system, built in Python or resolved from an SSP archive.
 
 A :class:`System` names its components (each an FMU file and the parameter values to give it),
-the connections from outputs to inputs, and the default experiment. :func:`read_ssp` resolves
-it from an ``.ssp`` archive with FMPy's own reader (:func:`fmpy.ssp.ssd.read_ssd`); FMPy's
+the connections from outputs to inputs (each with an optional SSP transformation), the unit
+definitions of its connectors and the default experiment. :func:`read_ssp` resolves it from an
+``.ssp`` archive with FMPy's own reader (:func:`fmpy.ssp.ssd.read_ssd`); FMPy's
 ``get_connections`` fails on an input left unconnected, so the connections are taken from the
-parsed ``System`` directly. FMPy's reader drops ``DefaultExperiment``; its two times and the
-OSP step size annotation (``osp:FixedStepAlgorithm baseStepSize``, the one libcosim reads) are
-read here from the same document with FMPy's namespace table.
+parsed ``System`` directly. What FMPy's reader drops or misreads is read here from the same
+document with FMPy's namespace table: ``DefaultExperiment`` (its two times and the OSP step
+size annotation ``osp:FixedStepAlgorithm baseStepSize``, the one libcosim reads), the
+connections' ``ssc:`` transformations and ``suppressUnitConversion`` (FMPy looks for an
+``ssd:LinearTransformation``, which the schema does not allow), and the connectors' units.
+
+Parameter values are applied as SSP 1.0 section 5.3.1 orders them: each component's
+``ParameterBinding`` elements in document order, then the system's, whose names are
+``component.variable`` (a binding's ``prefix`` is put before every name of its set): a later
+binding overrides an earlier one, the system's override the components'.
 """
 
 from __future__ import annotations
@@ -21,6 +29,9 @@ from fmpy.ssp.ssd import Component as SsdComponent
 from fmpy.ssp.ssd import ns as SSP_NAMESPACES
 from fmpy.ssp.ssd import read_ssd
 from lxml import etree
+
+from pan_fmu.cosim.transformations import Transformation, read_element
+from pan_fmu.cosim.unit_conversion import UnitDefinition
 
 #: namespace of the OSP annotations libcosim reads (step size of its fixed-step algorithm)
 OSP_NAMESPACE = "http://opensimulationplatform.com/SSP/OSPAnnotations"
@@ -43,11 +54,15 @@ class Component:
         ``simulate_fmu`` does: a caller that runs one system many times unpacks it once.
     parameters : mapping of str to float, int, bool or str
         Start values given to the FMU before initialisation, by variable name.
+    connector_units : mapping of str to str
+        Units of some of its connectors (an SSD connector's ``ssc:Real/@unit``), which must be
+        defined in the system's ``units``; a connector not named here has its variable's unit.
     """
 
     name: str
     source: Path
     parameters: Mapping[str, ParameterValue] = field(default_factory=dict)
+    connector_units: Mapping[str, str] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -60,12 +75,19 @@ class Connection:
         The output that provides the value.
     end_component, end_variable : str
         The input that receives it.
+    transformation : LinearTransformation, BooleanMapping, IntegerMapping or EnumerationMapping
+        Applied to every value on its way (:mod:`pan_fmu.cosim.transformations`); None: none.
+    suppress_unit_conversion : bool
+        SSP's ``suppressUnitConversion``: the value is not converted between the two ends'
+        units (nor are they checked).
     """
 
     start_component: str
     start_variable: str
     end_component: str
     end_variable: str
+    transformation: Transformation | None = None
+    suppress_unit_conversion: bool = False
 
     def __str__(self) -> str:
         return (
@@ -88,6 +110,9 @@ class System:
         Output-to-input links; an input may be left unconnected, never connected twice.
     start_time, stop_time, step_size : float or None
         The default experiment (s); ``None`` when not given.
+    units : tuple of UnitDefinition
+        Definitions of the units its components' ``connector_units`` name (an SSD's
+        ``ssd:Units``).
 
     Examples
     --------
@@ -103,6 +128,7 @@ class System:
     start_time: float = 0.0
     stop_time: float | None = None
     step_size: float | None = None
+    units: tuple[UnitDefinition, ...] = ()
 
     def __post_init__(self) -> None:
         if not self.components:
@@ -127,6 +153,12 @@ class System:
                     )
             if targets.count((connection.end_component, connection.end_variable)) > 1:
                 raise ValueError(f"connections: input of '{connection}' is connected twice")
+        defined = {u.name for u in self.units}
+        for c in self.components:
+            for connector, unit in c.connector_units.items():
+                if unit not in defined:
+                    raise ValueError(f"components: connector '{c.name}.{connector}' has the unit "
+                                     f"{unit!r}, which the system's units do not define")
 
     def with_parameters(self, values: Mapping[str, Mapping[str, object]]) -> System:
         """This system with some components' parameter values set: component -> name -> value.
@@ -163,13 +195,17 @@ def read_ssp(ssp: str | Path, folder: str | Path) -> System:
     Returns
     -------
     System
-        Components with their inline parameter values, connections, default experiment.
+        Components with their parameter values (the components' and the system's bindings,
+        module doc), connections with their transformations, unit definitions, default
+        experiment.
 
     Raises
     ------
     ValueError
         If the SSD is invalid, names a component's source outside the archive or a missing
-        one, or a connection names an unknown component or connector.
+        one, a connection names an unknown component or connector, a parameter of the system
+        names no component, or it holds what the master does not run (sub-systems, signal
+        dictionaries, parameter mappings).
     """
     try:
         ssd = read_ssd(str(ssp))
@@ -178,57 +214,102 @@ def read_ssp(ssp: str | Path, folder: str | Path) -> System:
     except Exception as error:  # FMPy raises a bare Exception when validation fails
         raise ValueError(f"ssp {str(ssp)!r}: {error}") from error
     folder = Path(folder).resolve()
+    where = f"ssp {str(ssp)!r}"
     elements = [e for e in ssd.system.elements if isinstance(e, SsdComponent)]
     others = [e.name for e in ssd.system.elements if not isinstance(e, SsdComponent)]
     if others:
-        raise ValueError(f"ssp {str(ssp)!r}: only FMU components are supported, not {others}")
-    components = tuple(_component(e, folder, ssp) for e in elements)
+        raise ValueError(f"{where}: only FMU components are supported, not {others}")
+    root = _document(ssp)
+    system_node = root.find("ssd:System", namespaces=SSP_NAMESPACES)
+    parameters = _system_parameters(ssd.system, [e.name for e in elements], where)
+    components = tuple(_component(e, _element_node(system_node, e.name), folder, where,
+                                  parameters.get(e.name, {}))
+                       for e in elements)
     connectors = {(e.name, c.name) for e in elements for c in e.connectors}
-    connections = tuple(_connection(c, connectors, ssp) for c in ssd.system.connections)
-    start, stop, step = _default_experiment(ssp)
-    return System(ssd.name or ssd.system.name, components, connections, start, stop, step)
+    nodes = system_node.findall("ssd:Connections/ssd:Connection", namespaces=SSP_NAMESPACES)
+    connections = tuple(_connection(node, connectors, where) for node in nodes)
+    units = tuple(UnitDefinition.read(u) for u in ssd.units)
+    start, stop, step = _default_experiment(root)
+    return System(ssd.name or ssd.system.name, components, connections, start, stop, step,
+                  units)
 
 
-def _component(element: SsdComponent, folder: Path, ssp: str | Path) -> Component:
-    source = (folder / (element.source or "")).resolve()
-    if not source.is_relative_to(folder):
-        raise ValueError(f"ssp {str(ssp)!r}: component {element.name!r} has a source outside it")
-    if not source.is_file():
-        raise ValueError(
-            f"ssp {str(ssp)!r}: component {element.name!r} has the missing source "
-            f"{element.source!r}"
-        )
-    parameters = {}
+def _document(ssp: str | Path) -> etree._Element:
+    with zipfile.ZipFile(ssp) as zf, zf.open("SystemStructure.ssd") as xml:
+        return etree.parse(xml).getroot()
+
+
+def _element_node(system: etree._Element, name: str) -> etree._Element:
+    """The ``ssd:Component`` element called ``name``."""
+    for node in system.iterfind("ssd:Elements/ssd:Component", namespaces=SSP_NAMESPACES):
+        if node.get("name") == name:
+            return node
+    raise ValueError(f"no component {name!r}")  # FMPy's reader listed it: cannot happen
+
+
+def _binding_values(element, where: str) -> list[tuple[str, ParameterValue]]:
+    """``(name, value)`` of every parameter of the element's bindings, in document order,
+    each name behind its binding's ``prefix``; ``where`` names the element for the errors."""
+    values = []
     for binding in element.parameterBindings:
+        if binding.parameterMapping:
+            raise ValueError(f"{where}: parameter mappings (ssd:ParameterMapping) are not "
+                             "supported")
         for parameter_set in binding.parameterValues:
             for p in parameter_set.parameters:
+                name = (binding.prefix or "") + p.name
                 try:
-                    parameters[p.name] = parameter_value(p.type, p.value)
-                except ValueError:
-                    raise ValueError(
-                        f"ssp {str(ssp)!r}: component {element.name!r}: parameter {p.name!r}: "
-                        f"{p.value!r} is no {p.type} value") from None
-    return Component(element.name, source, parameters)
+                    values.append((name, parameter_value(p.type, p.value)))
+                except (ValueError, TypeError):
+                    raise ValueError(f"{where}: parameter {name!r}: {p.value!r} is no "
+                                     f"{p.type} value") from None
+    return values
 
 
-def _connection(connection, connectors: set[tuple[str, str]], ssp: str | Path) -> Connection:
-    result = Connection(
-        connection.startElement,
-        connection.startConnector,
-        connection.endElement,
-        connection.endConnector,
-    )
-    if getattr(connection, "linearTransformation", None) is not None:
-        raise ValueError(f"ssp {str(ssp)!r}: connection '{result}' has a transformation, "
-                         "which is not supported")
-    for end in ((result.start_component, result.start_variable),
-                (result.end_component, result.end_variable)):
+def _system_parameters(system, names: list[str], where: str) -> dict[str, dict]:
+    """The system's parameter values, by component: a name ``component.variable``."""
+    parameters: dict[str, dict] = {}
+    for name, value in _binding_values(system, f"{where}: system {system.name!r}"):
+        component, dot, variable = name.partition(".")
+        if not dot or component not in names:
+            raise ValueError(f"{where}: parameter {name!r} of the system names no component "
+                             f"(its names are 'component.variable', components {names})")
+        parameters.setdefault(component, {})[variable] = value
+    return parameters
+
+
+def _component(element: SsdComponent, node: etree._Element, folder: Path, where: str,
+               overrides: Mapping[str, ParameterValue]) -> Component:
+    source = (folder / (element.source or "")).resolve()
+    if not source.is_relative_to(folder):
+        raise ValueError(f"{where}: component {element.name!r} has a source outside it")
+    if not source.is_file():
+        raise ValueError(
+            f"{where}: component {element.name!r} has the missing source {element.source!r}")
+    parameters = dict(_binding_values(element, f"{where}: component {element.name!r}"))
+    parameters.update(overrides)
+    units = {c.get("name"): c.find("ssc:Real", namespaces=SSP_NAMESPACES).get("unit")
+             for c in node.iterfind("ssd:Connectors/ssd:Connector", namespaces=SSP_NAMESPACES)
+             if c.find("ssc:Real[@unit]", namespaces=SSP_NAMESPACES) is not None}
+    return Component(element.name, source, parameters, units)
+
+
+def _connection(node: etree._Element, connectors: set[tuple[str, str]],
+                where: str) -> Connection:
+    ends = (node.get("startElement"), node.get("startConnector"), node.get("endElement"),
+            node.get("endConnector"))
+    label = f"{ends[0]}.{ends[1]} -> {ends[2]}.{ends[3]}"
+    for end in (ends[:2], ends[2:]):
         if end not in connectors:
             raise ValueError(
-                f"ssp {str(ssp)!r}: connection '{result}' names {'.'.join(map(str, end))!r}, "
-                "which is no connector of the system"
-            )
-    return result
+                f"{where}: connection '{label}' names {'.'.join(map(str, end))!r}, which is "
+                "no connector of a component of the system")
+    try:
+        transformation = read_element(node)
+    except ValueError as error:
+        raise ValueError(f"{where}: connection '{label}': {error}") from None
+    suppress = node.get("suppressUnitConversion", "false").strip() in ("true", "1")
+    return Connection(*ends, transformation=transformation, suppress_unit_conversion=suppress)
 
 
 def parameter_value(kind: str, text: str) -> ParameterValue:
@@ -242,10 +323,8 @@ def parameter_value(kind: str, text: str) -> ParameterValue:
     return text
 
 
-def _default_experiment(ssp: str | Path) -> tuple[float, float | None, float | None]:
+def _default_experiment(root: etree._Element) -> tuple[float, float | None, float | None]:
     """Start time, stop time and OSP base step size of the SSD (FMPy's reader drops them)."""
-    with zipfile.ZipFile(ssp) as zf, zf.open("SystemStructure.ssd") as xml:
-        root = etree.parse(xml).getroot()
     namespaces = {**SSP_NAMESPACES, "osp": OSP_NAMESPACE}
     experiment = root.find("ssd:DefaultExperiment", namespaces=namespaces)
     if experiment is None:
