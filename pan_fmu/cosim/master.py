@@ -49,8 +49,8 @@ import numpy as np
 from fmpy.fmi1 import FMICallException
 from fmpy.simulation import Input
 
-from pan_fmu.cosim import archive, stepper
-from pan_fmu.cosim.links import Link, plan_link
+from pan_fmu.cosim import archive, stepper, variables
+from pan_fmu.cosim.links import Link
 from pan_fmu.cosim.messages import Message, MessageLog
 from pan_fmu.cosim.recorder import Recorder
 from pan_fmu.cosim.result import ENDED, CosimResult
@@ -155,28 +155,13 @@ def _add_once(names: list[str], name: str) -> None:
         names.append(name)
 
 
-def _links(system: System, slaves: dict[str, Slave]) -> list[Link]:
-    """Every connection of ``system`` checked and planned (:func:`plan_link`)."""
-    units = {u.name: u for u in system.units}
-    connector_units = {c.name: c.connector_units for c in system.components}
-    links = []
-    for c in system.connections:
-        role = f"connection '{c}'"
-        ends = [slaves[component].end(variable, role,
-                                      connector_units[component].get(variable), units)
-                for component, variable in ((c.start_component, c.start_variable),
-                                            (c.end_component, c.end_variable))]
-        links.append(plan_link(c, *ends))
-    return links
-
-
 def _recorded(slaves: dict[str, Slave], record: Sequence[str] | None) -> list[str]:
     """Field names to record: ``record`` checked, or every output of every FMU that the
     master carries."""
     if record is None:
         return [f"{name}.{v.name}" for name, slave in slaves.items()
                 for v in slave.variables.values()
-                if v.causality == "output" and slave.carried(v.name)]
+                if v.causality == "output" and variables.carried(slave.description, v)]
     if len(set(record)) != len(record):
         raise ValueError(f"record: names a variable twice ({list(record)})")
     for field in record:
@@ -331,7 +316,9 @@ def _run(system: System, stop_time, step_size, algorithm, record, signals,
     log = MessageLog(logger)
     with ExitStack() as stack:
         slaves = {c.name: open_slave(c, stack, log) for c in system.components}
-        links = _links(system, slaves)
+        links = variables.plan_links(system, {n: s.description for n, s in slaves.items()})
+        for component in system.components:
+            variables.check_parameters(component, slaves[component.name].description)
         fields = _recorded(slaves, record)
         _external(signals, slaves, system)
         dependencies = {n: s.dependencies for n, s in slaves.items()}

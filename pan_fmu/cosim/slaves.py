@@ -52,16 +52,14 @@ from fmpy.fmi3 import FMU3Slave
 from fmpy.logging import addLoggerProxy
 from lxml import etree
 
-from pan_fmu.cosim import archive
+from pan_fmu.cosim import archive, variables
 from pan_fmu.cosim.kinds import Kind, kind_of, major
-from pan_fmu.cosim.links import End, Link
+from pan_fmu.cosim.links import Link
 from pan_fmu.cosim.messages import MessageLog
 from pan_fmu.cosim.schedule import Dependencies
 from pan_fmu.cosim.system import Component
-from pan_fmu.cosim.unit_conversion import UnitDefinition
-from pan_fmu.fmi.integer import check_integer
 
-__all__ = ["Slave", "open_slave", "parameter_value"]
+__all__ = ["Slave", "open_slave"]
 
 WARNING, DISCARD, ERROR, FATAL = 1, 2, 3, 4  # the same numbers in FMI 2.0 and 3.0
 
@@ -140,7 +138,6 @@ class Slave:
             else frozenset(d.name for d in u.dependencies)
             for u in description.outputs
         }
-        self.units = {u.name: UnitDefinition.read(u) for u in description.unitDefinitions}
         self.folder = folder
         self.call = "fmi2Instantiate" if self.version == "2" else "fmi3InstantiateCoSimulation"
         self.initialised = False
@@ -153,46 +150,13 @@ class Slave:
 
     # --- the model description -----------------------------------------------------------------
 
+    def kind(self, name: str, role: str) -> Kind:
+        """How the variable ``name`` is carried (:func:`pan_fmu.cosim.variables.kind`)."""
+        return variables.kind(self.description, self.name, name, role)
+
     def variable(self, name: str, role: str):
         """The model variable ``name``; ``ValueError`` naming ``role`` if there is none."""
-        if name not in self.variables:
-            raise ValueError(f"{role}: component {self.name!r} has no variable {name!r}")
-        return self.variables[name]
-
-    def kind(self, name: str, role: str) -> Kind:
-        """How the variable ``name`` is carried; ``ValueError`` naming ``role`` for one the
-        master does not carry (an FMI 3.0 Binary, Clock or array)."""
-        variable = self.variable(name, role)
-        kind = kind_of(self.description.fmiVersion, variable.type)
-        if kind is None or variable.dimensions:
-            what = "an array" if variable.dimensions else f"a {variable.type}"
-            raise ValueError(f"{role}: '{self.name}.{name}' is {what}, which the master does "
-                             "not carry (Real, Integer, Boolean, String and Enumeration scalars)")
-        return kind
-
-    def carried(self, name: str) -> bool:
-        """True for a variable of a type the master carries."""
-        variable = self.variables[name]
-        return kind_of(self.description.fmiVersion, variable.type) is not None \
-            and not variable.dimensions
-
-    def end(self, name: str, role: str, connector_unit: str | None,
-            system_units: dict[str, UnitDefinition]) -> End:
-        """The :class:`~pan_fmu.cosim.links.End` of a connection at ``name``."""
-        variable = self.variable(name, role)
-        declared = variable.declaredType
-        unit = variable.unit or (declared.unit if declared is not None else None)
-        if connector_unit is not None and unit is not None and connector_unit != unit:
-            raise ValueError(f"{role}: the SSD gives '{self.name}.{name}' the unit "
-                             f"{connector_unit!r}, its FMU {unit!r}")
-        items = None
-        if variable.type == "Enumeration":
-            items = {item.name: int(item.value) for item in getattr(declared, "items", ())}
-        relative = bool(variable.relativeQuantity or declared is not None
-                        and declared.relativeQuantity)
-        units = system_units if connector_unit is not None else {**system_units, **self.units}
-        return End(f"{self.name}.{name}", variable.causality, self.kind(name, role),
-                   connector_unit or unit, units, items, relative)
+        return variables.variable(self.description, self.name, name, role)
 
     # --- instantiation and initialisation ------------------------------------------------------
 
@@ -206,9 +170,8 @@ class Slave:
         raise NotImplementedError
 
     def _set_parameters(self, component: Component) -> None:
-        for name, value in component.parameters.items():
-            kind = self.kind(name, "parameters")
-            value = parameter_value(f"parameters: component {self.name!r}: {name}", kind, value)
+        for name, (kind, value) in variables.check_parameters(component,
+                                                               self.description).items():
             self.call = f"fmi{self.version}Set{kind.function} of {name!r}"
             getattr(self.fmu, f"set{kind.function}")([self.variables[name].valueReference],
                                                      [value])
@@ -451,37 +414,6 @@ class _Slave3(Slave):
 
     def last_successful_time(self, default: float) -> float:
         return self._flags[3].value
-
-
-def parameter_value(name: str, kind: Kind, value: object) -> object:
-    """``value`` checked against the type ``kind`` (an FMI 2.0 Integer in 32 bits, ...).
-
-    Raises
-    ------
-    ValueError
-        Naming ``name`` when the value does not fit the type.
-    """
-    if kind.signal in ("Integer", "Enumeration"):
-        low, high = kind.bounds
-        if kind.name in ("Integer", "Enumeration") and kind.dtype == np.int32:
-            return check_integer(name, value)
-        if isinstance(value, bool | np.bool_) or not isinstance(value, int | np.integer) \
-                or not low <= value <= high:
-            raise ValueError(f"{name}: expected an integer in [{low}, {high}] (an FMI "
-                             f"{kind.name}), got {value!r}")
-        return int(value)
-    if kind.signal == "Real":
-        if isinstance(value, bool | np.bool_) or not isinstance(
-                value, int | float | np.integer | np.floating):
-            raise ValueError(f"{name}: expected a Real number, got {value!r}")
-        return float(value)
-    if kind.signal == "Boolean":
-        if not isinstance(value, bool | np.bool_):
-            raise ValueError(f"{name}: expected a Boolean, got {value!r}")
-        return bool(value)
-    if not isinstance(value, str):
-        raise ValueError(f"{name}: expected a {kind.name}, got {value!r}")
-    return value
 
 
 def open_slave(component: Component, stack: ExitStack, log: MessageLog) -> Slave:

@@ -313,10 +313,11 @@ def _connection(node: etree._Element, connectors: set[tuple[str, str]],
 
 
 def parameter_value(kind: str, text: str) -> ParameterValue:
-    """Convert an SSV literal to the Python value of its type."""
+    """Convert an SSV literal to the Python value of its type (an Enumeration's is the name of
+    its item, SSP 1.0 section 6.3.1; the FMU's items give its value)."""
     if kind == "Real":
         return float(text)
-    if kind in ("Integer", "Enumeration"):
+    if kind == "Integer":
         return int(text)
     if kind == "Boolean":
         return text.strip().lower() in ("true", "1")
