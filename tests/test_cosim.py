@@ -190,7 +190,7 @@ def test_fmu_failing_its_initialisation_is_named(fmus):
     with pytest.raises(CosimError, match=r"FMU 'integ': fmi2ExitInitializationMode failed at t = 0"
                        ) as caught:
         simulate(bad)
-    assert len(caught.value.result) == 0 and caught.value.result.dtype.names == ("time",)
+    assert len(caught.value.result) == 0 and caught.value.result.dtype.names[0] == "time"
 
 
 def test_no_fmi_call_after_fmi2fatal(fmus, monkeypatch):

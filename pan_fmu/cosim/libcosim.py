@@ -18,7 +18,6 @@ such an archive is refused here first.
 from __future__ import annotations
 
 import csv
-import gc
 import tempfile
 import zipfile
 from collections.abc import Sequence
@@ -113,7 +112,6 @@ def simulate_libcosim(ssp: str | Path, stop_time: float | None = None,
         if not execution.step(count):
             raise RuntimeError(f"libcosim: a step of {str(ssp)!r} failed")
         del execution  # with its observers: the file observer writes its logs when destroyed
-        gc.collect()
         logged = _logged(Path(logs), others, count + 1)
 
     kinds = {CosimVariableType.REAL.value: np.float64, CosimVariableType.INTEGER.value: np.int32,

@@ -234,7 +234,7 @@ def _integer(where: str, transformation, start: End, end: End) -> Callable[[int]
             value = value if mapped is None else mapped
         if checked and (not low <= value <= high or valid is not None and value not in valid):
             allowed = f"an item of {sorted(valid)}" if valid is not None else \
-                f"in [{low}, {high}]"
+                f"values in [{low}, {high}]"
             raise LinkError(f"{where}: {value} cannot reach {end.label}, which takes {allowed}")
         return value - _WRAP if value > 2**63 - 1 else value
     return convert

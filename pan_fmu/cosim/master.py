@@ -1,12 +1,13 @@
 """The fixed-step master algorithm: Jacobi and Gauss-Seidel sweeps over FMPy's FMI 2.0 and FMI
 3.0 slaves.
 
-docs/closed-loop.md "Timing convention" is binding. Before the first step every FMU is initialised
-and the outputs (start values) are exchanged as libcosim exchanges them: one more Jacobi sweep
-than there are FMUs, each FMU first getting its outputs with its inputs at their start values,
-then setting its inputs from the outputs of the sweep before; a start value so crosses chains
-of direct feedthrough, and an input keeps its own start value until the first exchange (in an
-algebraic loop too). Communication point ``k`` is ``t_0 + k h`` (integer step counting, no
+docs/closed-loop.md "Timing convention" is binding. Before the first step the start values are
+exchanged as libcosim exchanges them, in initialisation mode: as many Jacobi sweeps as there
+are FMUs, each FMU getting its outputs with its inputs as the sweep before left them (the first
+sweep with its inputs' start values), then a last sweep in which each FMU sets its inputs,
+leaves initialisation mode and gets its outputs, recorded as row 0. A start value so crosses
+chains of direct feedthrough, and an input keeps its own start value until the first exchange
+(in an algebraic loop too). Communication point ``k`` is ``t_0 + k h`` (integer step counting, no
 drift of ``t``); the result holds ``k = 0..N``.
 
 * Jacobi (libcosim's fixed-step algorithm): every FMU is stepped over ``[t_k, t_k + h]`` with
@@ -192,7 +193,8 @@ def _external(signals: np.ndarray | None, slaves: dict[str, Slave], system: Syst
         if component not in slaves:
             raise ValueError(f"input: {column!r} names no component of the system")
         v = slaves[component].variable(variable, "input")
-        slaves[component].kind(variable, "input")
+        if slaves[component].kind(variable, "input").signal == "String":
+            raise ValueError(f"input: {column!r} is a String, which FMPy's Input does not set")
         if not (v.causality == "input" or v.variability == "tunable"):
             raise ValueError(f"input: {column!r} is no input nor tunable parameter "
                              f"({v.causality}, {v.variability})")
@@ -347,7 +349,8 @@ def _loop_note(loop) -> str:
 
 def _initialise(slave: Slave, component, start: float, stop: float, stack: ExitStack,
                 log: MessageLog) -> None:
-    """Instantiate and initialise one FMU; a failing FMI call names it at ``start``."""
+    """Instantiate one FMU and take it into initialisation mode; a failing FMI call names it
+    at ``start``."""
     try:
         slave.initialise(component, start, stop, stack)
     except ValueError:
@@ -408,6 +411,8 @@ class _Run:
                 self.current = slave
                 if previous is not None:
                     slave.set_inputs(previous)
+                if sweep == len(self.order):
+                    slave.exit_initialisation()
                 slave.get_outputs(buses)
         self.recorder.record(self.t0, buses)
 

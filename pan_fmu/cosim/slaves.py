@@ -165,9 +165,15 @@ class Slave:
 
     def initialise(self, component: Component, start_time: float, stop_time: float,
                    stack: ExitStack) -> None:
-        """Instantiate, set the parameters, initialise (the external inputs applied inside
-        initialisation mode); the instance is terminated and freed when ``stack`` closes."""
+        """Instantiate, set the parameters, enter initialisation mode and set the external
+        inputs there; the instance is terminated and freed when ``stack`` closes."""
         raise NotImplementedError
+
+    def exit_initialisation(self) -> None:
+        """Leave initialisation mode (the start values exchanged)."""
+        self.call = f"fmi{self.version}ExitInitializationMode"
+        self.fmu.exitInitializationMode()
+        self.initialised = True
 
     def _set_parameters(self, component: Component) -> None:
         for name, (kind, value) in variables.check_parameters(component,
@@ -313,9 +319,6 @@ class _Slave2(Slave):
         if self.external is not None:
             self.call = "the external inputs' setters"
             self.external.apply(start_time)
-        self.call = "fmi2ExitInitializationMode"
-        self.fmu.exitInitializationMode()
-        self.initialised = True
 
     def bind(self, outputs, inputs) -> None:
         super().bind(outputs, inputs)
@@ -393,9 +396,6 @@ class _Slave3(Slave):
         if self.external is not None:
             self.call = "the external inputs' setters"
             self.external.apply(start_time)
-        self.call = "fmi3ExitInitializationMode"
-        self.fmu.exitInitializationMode()
-        self.initialised = True
 
     def _arguments(self, group: _Group) -> tuple:
         return self.fmu.component, group.refs, len(group.refs), group.buffer, len(group.refs)

@@ -5,7 +5,8 @@ feedthrough): ``x_copy = x_in``, ``n_copy = n_in``, ``flag_copy = flag_in``,
 ``text_copy = text_in``, ``mode_copy = mode_in``; and the sources ``x = gain (t + h)``,
 ``n`` the steps made, ``flag`` whether ``n`` is odd, ``text = "step <n>"``,
 ``mode = 1 + n mod 3`` (an Enumeration: off, on, fault). ``x*`` are in metres. Before the first
-step the copies hold the inputs' start values and the sources those of t = 0.
+step the copies hold the inputs' values at the end of initialisation and the sources those of
+t = 0.
 """
 
 from _structure import DeclaredSlave
@@ -51,6 +52,9 @@ class Signals(DeclaredSlave):
                                         getter=lambda n=name: self._source(n)))
         self.register_variable(Real("gain", causality=Fmi2Causality.parameter,
                                     variability=Fmi2Variability.tunable))
+
+    def exit_initialization_mode(self):
+        self._copy()
 
     def _copy(self):
         self.x_copy, self.n_copy, self.flag_copy = self.x_in, self.n_in, self.flag_in
