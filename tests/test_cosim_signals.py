@@ -317,6 +317,22 @@ def test_parameter_bindings_of_the_system_are_applied_over_the_components(fmus, 
         simulate(orphan)
 
 
+def test_a_parameter_given_in_another_unit_is_converted_or_refused(fmus, tmp_path):
+    """An SSV Real with a unit (``ssv:Real unit="mm"``) reaches its variable (in metres)
+    converted, through the SSD's unit definitions; one in seconds is refused."""
+    system = System("p", (Component("a", fmus["Signals"], {"x_in": 1500.0}),), stop_time=0.5,
+                    step_size=H, units=(MILLIMETRE,))
+    plain = pack_ssp(system, tmp_path / "plain.ssp")
+    ssp = _hand_written(plain, tmp_path / "mm.ssp", (b'<ssv:Real value="1500.0"/>',
+                                                     b'<ssv:Real value="1500.0" unit="mm"/>'))
+    assert simulate(ssp, record=["a.x_copy"])["a.x_copy"][0] == 1.5
+    seconds = _hand_written(plain, tmp_path / "s.ssp", (b'<ssv:Real value="1500.0"/>',
+                                                        b'<ssv:Real value="1500.0" unit="s"/>'))
+    with pytest.raises(ValueError, match=r"component 'a': parameter 'x_in' in 's': the unit\(s\) "
+                                         r"'s' have no definition"):
+        simulate(seconds)
+
+
 def test_parameters_that_cannot_be_set_are_refused(fmus, tmp_path):
     for parameters, message in (({"x": 1.0}, r"'a\.x' is a continuous output"),
                                 ({"mode_in": "broken"}, "'broken' is no item of its enumeration"),

@@ -86,10 +86,24 @@ def check_vehicle_fmu(out: str, folder: Path) -> None:
     assert float(final) == pytest.approx(float(w_hat[1]), abs=0.005)  # the table shows 2 digits
 
 
+def check_cosimulate_own_fmus(out: str, folder: Path) -> None:
+    """The own plant and controller, built and validated, fly with the exported allocator
+    under Gauss-Seidel: every row, no warning, u within its bounds."""
+    assert "built HexacopterPlant.fmu HexacopterController.fmu Hexacopter.fmu" in out
+    assert (folder / "hexacopter.ssp").is_file()
+    (low, high), = re.findall(r"gauss-seidel: completed, 301 rows, 0 warnings; u within "
+                              r"\[([0-9.]+), ([0-9.]+)\]", out)
+    assert 0.0 <= float(low) <= float(high) <= 1.0
+    altitude = [float(a) for a in re.findall(r"^ *[0-9.]+ +(-?[0-9.]+) +[0-3]  \[", out,
+                                             re.MULTILINE)]
+    assert len(altitude) == 4 and altitude[0] == 0.0 and 0.5 < altitude[-1] < 1.5
+
+
 #: script -> the check of what it prints (and of the files it says it wrote)
 CHECKS = {"allocator_fmu.py": check_allocator_fmu, "run_vessel.py": check_run_vessel,
           "compare_scalar.py": check_compare_scalar,
-          "closed_loop_summary.py": check_closed_loop_summary, "vehicle_fmu.py": check_vehicle_fmu}
+          "closed_loop_summary.py": check_closed_loop_summary, "vehicle_fmu.py": check_vehicle_fmu,
+          "cosimulate_own_fmus.py": check_cosimulate_own_fmus}
 
 
 def test_every_example_has_a_check():

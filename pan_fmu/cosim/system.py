@@ -14,7 +14,9 @@ connections' ``ssc:`` transformations and ``suppressUnitConversion`` (FMPy looks
 Parameter values are applied as SSP 1.0 section 5.3.1 orders them: each component's
 ``ParameterBinding`` elements in document order, then the system's, whose names are
 ``component.variable`` (a binding's ``prefix`` is put before every name of its set): a later
-binding overrides an earlier one, the system's override the components'.
+binding overrides an earlier one, the system's override the components'. A Real given in a unit
+(``ssv:Real/@unit``) other than its variable's is converted through the SSD's and the FMU's
+unit definitions, or refused.
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ from fmpy.ssp.ssd import read_ssd
 from lxml import etree
 
 from pan_fmu.cosim.transformations import Transformation, read_element
-from pan_fmu.cosim.unit_conversion import UnitDefinition
+from pan_fmu.cosim.unit_conversion import UnitDefinition, conversion
 
 #: namespace of the OSP annotations libcosim reads (step size of its fixed-step algorithm)
 OSP_NAMESPACE = "http://opensimulationplatform.com/SSP/OSPAnnotations"
@@ -222,13 +224,13 @@ def read_ssp(ssp: str | Path, folder: str | Path) -> System:
     root = _document(ssp)
     system_node = root.find("ssd:System", namespaces=SSP_NAMESPACES)
     parameters = _system_parameters(ssd.system, [e.name for e in elements], where)
+    units = tuple(UnitDefinition.read(u) for u in ssd.units)
     components = tuple(_component(e, _element_node(system_node, e.name), folder, where,
-                                  parameters.get(e.name, {}))
+                                  parameters.get(e.name, {}), {u.name: u for u in units})
                        for e in elements)
     connectors = {(e.name, c.name) for e in elements for c in e.connectors}
     nodes = system_node.findall("ssd:Connections/ssd:Connection", namespaces=SSP_NAMESPACES)
     connections = tuple(_connection(node, connectors, where) for node in nodes)
-    units = tuple(UnitDefinition.read(u) for u in ssd.units)
     start, stop, step = _default_experiment(root)
     return System(ssd.name or ssd.system.name, components, connections, start, stop, step,
                   units)
@@ -247,8 +249,8 @@ def _element_node(system: etree._Element, name: str) -> etree._Element:
     raise ValueError(f"no component {name!r}")  # FMPy's reader listed it: cannot happen
 
 
-def _binding_values(element, where: str) -> list[tuple[str, ParameterValue]]:
-    """``(name, value)`` of every parameter of the element's bindings, in document order,
+def _binding_values(element, where: str) -> list[tuple[str, ParameterValue, str | None]]:
+    """``(name, value, unit)`` of every parameter of the element's bindings, in document order,
     each name behind its binding's ``prefix``; ``where`` names the element for the errors."""
     values = []
     for binding in element.parameterBindings:
@@ -259,7 +261,7 @@ def _binding_values(element, where: str) -> list[tuple[str, ParameterValue]]:
             for p in parameter_set.parameters:
                 name = (binding.prefix or "") + p.name
                 try:
-                    values.append((name, parameter_value(p.type, p.value)))
+                    values.append((name, parameter_value(p.type, p.value), p.unit))
                 except (ValueError, TypeError):
                     raise ValueError(f"{where}: parameter {name!r}: {p.value!r} is no "
                                      f"{p.type} value") from None
@@ -267,31 +269,60 @@ def _binding_values(element, where: str) -> list[tuple[str, ParameterValue]]:
 
 
 def _system_parameters(system, names: list[str], where: str) -> dict[str, dict]:
-    """The system's parameter values, by component: a name ``component.variable``."""
+    """The system's parameter values and units, by component: a name ``component.variable``."""
     parameters: dict[str, dict] = {}
-    for name, value in _binding_values(system, f"{where}: system {system.name!r}"):
+    for name, value, unit in _binding_values(system, f"{where}: system {system.name!r}"):
         component, dot, variable = name.partition(".")
         if not dot or component not in names:
             raise ValueError(f"{where}: parameter {name!r} of the system names no component "
                              f"(its names are 'component.variable', components {names})")
-        parameters.setdefault(component, {})[variable] = value
+        parameters.setdefault(component, {})[variable] = value, unit
     return parameters
 
 
 def _component(element: SsdComponent, node: etree._Element, folder: Path, where: str,
-               overrides: Mapping[str, ParameterValue]) -> Component:
+               overrides: Mapping[str, tuple], units: Mapping[str, UnitDefinition]) -> Component:
     source = (folder / (element.source or "")).resolve()
     if not source.is_relative_to(folder):
         raise ValueError(f"{where}: component {element.name!r} has a source outside it")
     if not source.is_file():
         raise ValueError(
             f"{where}: component {element.name!r} has the missing source {element.source!r}")
-    parameters = dict(_binding_values(element, f"{where}: component {element.name!r}"))
+    where = f"{where}: component {element.name!r}"
+    parameters = {name: (value, unit) for name, value, unit in _binding_values(element, where)}
     parameters.update(overrides)
-    units = {c.get("name"): c.find("ssc:Real", namespaces=SSP_NAMESPACES).get("unit")
-             for c in node.iterfind("ssd:Connectors/ssd:Connector", namespaces=SSP_NAMESPACES)
-             if c.find("ssc:Real[@unit]", namespaces=SSP_NAMESPACES) is not None}
-    return Component(element.name, source, parameters, units)
+    connector_units = {
+        c.get("name"): c.find("ssc:Real", namespaces=SSP_NAMESPACES).get("unit")
+        for c in node.iterfind("ssd:Connectors/ssd:Connector", namespaces=SSP_NAMESPACES)
+        if c.find("ssc:Real[@unit]", namespaces=SSP_NAMESPACES) is not None}
+    return Component(element.name, source, _in_variable_units(parameters, source, units, where),
+                     connector_units)
+
+
+def _in_variable_units(parameters: Mapping[str, tuple], source: Path,
+                       units: Mapping[str, UnitDefinition], where: str) -> dict:
+    """The parameter values, each given in a unit converted to its variable's unit (through
+    the SSD's and the FMU's unit definitions; SSP 1.0 section 6.3.1)."""
+    with_units = {n: u for n, (_, u) in parameters.items() if u is not None}
+    values = {n: value for n, (value, _) in parameters.items()}
+    if not with_units:
+        return values
+    from fmpy import read_model_description
+
+    description = read_model_description(str(source), validate=False)
+    variables = {v.name: v for v in description.modelVariables}
+    fmu_units = {u.name: UnitDefinition.read(u) for u in description.unitDefinitions}
+    for name, unit in with_units.items():
+        v = variables.get(name)
+        target = v and (v.unit or (v.declaredType.unit if v.declaredType else None))
+        try:
+            change = conversion(unit, target, units, {**units, **fmu_units},
+                                bool(v and v.relativeQuantity))
+        except ValueError as error:
+            raise ValueError(f"{where}: parameter {name!r} in {unit!r}: {error}") from None
+        if change is not None:
+            values[name] = change.apply(values[name])
+    return values
 
 
 def _connection(node: etree._Element, connectors: set[tuple[str, str]],
