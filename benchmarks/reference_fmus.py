@@ -58,7 +58,7 @@ def alone(fmu: Path, h: float) -> str:
     theirs = simulate_fmu(str(fmu), start_time=start, stop_time=stop, output_interval=h,
                           output=outputs)
     deviation = _largest(ours, theirs, [(f"m.{o}", o) for o in outputs] + [("time", "time")])
-    return (f"{description.modelName:12s} FMI {description.fmiVersion}  h = {h:<5g} rows "
+    return (f"{fmu.stem:12s} FMI {description.fmiVersion}  h = {h:<5g} rows "
             f"{len(ours):5d} / {len(theirs):5d}  {ours.status:9s}  max |ours - FMPy| = "
             f"{deviation:.3g}")
 
