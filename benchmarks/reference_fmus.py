@@ -68,7 +68,7 @@ def _against_libcosim(system: System, folder: Path, record: list[str]) -> float:
     ours, theirs = simulate(ssp, record=record), simulate_libcosim(ssp, record=record)
     differences = []
     for name in record:
-        if ours.dtype[name] == object or ours.dtype[name] == np.bool_:
+        if ours.dtype[name].kind in "Ob":  # text and booleans: equal or not
             differences.append(0.0 if list(ours[name]) == list(theirs[name]) else np.inf)
         else:
             differences.append(float(np.max(np.abs(ours[name].astype(float)

@@ -51,20 +51,6 @@ def fmus(tmp_path_factory) -> dict[str, Path]:
     }
 
 
-@pytest.fixture(params=["compiled", "python"])
-def steps(request, monkeypatch) -> str:
-    """Each of the master's step loops: the compiled stepper (``pan_fmu.cosim.stepper``,
-    compiled here), and the Python loop that runs where it cannot be compiled."""
-    stepper.library.cache_clear()
-    if request.param == "python":
-        monkeypatch.setenv(stepper.ENVIRONMENT, "0")
-        assert stepper.library() is None
-    else:
-        assert stepper.library() is not None
-    yield request.param
-    stepper.library.cache_clear()
-
-
 def loop(fmus, x0=2.0, g=-0.5, fail_time=1e30, stop=1.0, interrupt_time=1e30) -> System:
     """Integrator and sampled gain in a feedback loop."""
     return System(

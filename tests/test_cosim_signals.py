@@ -39,7 +39,6 @@ from pan_fmu.cosim import (
     read_ssp,
     simulate,
     slaves,
-    stepper,
 )
 from pan_fmu.cosim.archive import unpacked
 from pan_fmu.cosim.libcosim import simulate_libcosim
@@ -84,16 +83,6 @@ def fmus(tmp_path_factory) -> dict[str, Path]:
     built["ending2"] = cosim_c_fmus.build("ending2.c", "ending2", "2",
                                           cosim_c_fmus.ending2_description(), folder)
     return built
-
-
-@pytest.fixture(params=["compiled", "python"])
-def steps(request, monkeypatch) -> str:
-    """Each of the master's step loops (as in tests/test_cosim.py)."""
-    stepper.library.cache_clear()
-    if request.param == "python":
-        monkeypatch.setenv(stepper.ENVIRONMENT, "0")
-    yield request.param
-    stepper.library.cache_clear()
 
 
 def pair(fmus, links, a="Signals", b="Signals", stop=0.5, values=None) -> System:

@@ -68,6 +68,10 @@ class Kind:
         return int(info.min), int(info.max)
 
 
+#: an FMI 2.0 and an FMI 3.0 String alike
+_STRING = Kind("String", "String", "String", ctypes.c_char_p, "string", np.dtype(object))
+
+
 def _kinds_2() -> dict[str, Kind]:
     return {
         "Real": Kind("Real", "Real", "Real", ctypes.c_double, "real", np.dtype(np.float64)),
@@ -77,8 +81,7 @@ def _kinds_2() -> dict[str, Kind]:
                             np.dtype(np.int32)),
         "Boolean": Kind("Boolean", "Boolean", "Boolean", ctypes.c_int, "discrete",
                         np.dtype(np.bool_)),
-        "String": Kind("String", "String", "String", ctypes.c_char_p, "string",
-                       np.dtype(object)),
+        "String": _STRING,
     }
 
 
@@ -92,8 +95,7 @@ def _kinds_3() -> dict[str, Kind]:
                             np.dtype(np.int64)),
         "Boolean": Kind("Boolean", "Boolean", "Boolean", ctypes.c_bool, "discrete",
                         np.dtype(np.bool_)),
-        "String": Kind("String", "String", "String", ctypes.c_char_p, "string",
-                       np.dtype(object)),
+        "String": _STRING,
     }
     for bits in (8, 16, 32, 64):
         for signed in (True, False):

@@ -269,6 +269,13 @@ class Slave:
             else:
                 buses[group.bus][group.slots] = group.view
 
+    def _apply_external_start(self, time: float) -> None:
+        """Set the external inputs at the start ``time``, in initialisation mode (as FMPy's
+        simulate_fmu sets them)."""
+        if self.external is not None:
+            self.call = "the external inputs' setters"
+            self.external.apply(time)
+
     def apply_external(self, time: float) -> None:
         """Set the external inputs at ``time`` (FMPy's ``Input.apply``, as its simulate_fmu
         applies it before each step)."""
@@ -316,16 +323,14 @@ class _Slave2(Slave):
         self._set_parameters(component)
         self.call = "fmi2EnterInitializationMode"
         self.fmu.enterInitializationMode()
-        if self.external is not None:
-            self.call = "the external inputs' setters"
-            self.external.apply(start_time)
+        self._apply_external_start(start_time)
 
     def bind(self, outputs, inputs) -> None:
         super().bind(outputs, inputs)
-        reals = self._find(self.outputs, "Real")
-        integers = self._find(self.outputs, "Integer")
-        booleans = self._find(self.outputs, "Boolean")
-        real_inputs = self._find(self.inputs, "Real")
+        reals = self._find(self.outputs, "Get", "Real")
+        integers = self._find(self.outputs, "Get", "Integer")
+        booleans = self._find(self.outputs, "Get", "Boolean")
+        real_inputs = self._find(self.inputs, "Set", "Real")
         self.in_vr, self.in_values = real_inputs.refs, real_inputs.view
         self.in_sources = real_inputs.sources
         self.out_vr, self.out_values, self.real_slots = reals.refs, reals.view, reals.slots
@@ -337,13 +342,13 @@ class _Slave2(Slave):
             g.kind.function == "Real" for g in self.inputs) and all(
             g.kind.function in ("Real", "Integer", "Boolean") for g in self.outputs)
 
-    def _find(self, groups: list[_Group], function: str) -> _Group:
-        """The group of FMI type ``function``, or an empty one."""
+    def _find(self, groups: list[_Group], verb: str, function: str) -> _Group:
+        """The group of FMI type ``function``, or an empty one (``verb``: Get or Set)."""
         for group in groups:
             if group.kind.function == function:
                 return group
         kind = kind_of("2.0", function)
-        return self._group("Get", kind, [], kind.bus)
+        return self._group(verb, kind, [], kind.bus)
 
     def _arguments(self, group: _Group) -> tuple:
         return self.fmu.component, group.refs, len(group.refs), group.buffer
@@ -393,9 +398,7 @@ class _Slave3(Slave):
         self._set_parameters(component)
         self.call = "fmi3EnterInitializationMode"
         self.fmu.enterInitializationMode(startTime=start_time, stopTime=stop_time)
-        if self.external is not None:
-            self.call = "the external inputs' setters"
-            self.external.apply(start_time)
+        self._apply_external_start(start_time)
 
     def _arguments(self, group: _Group) -> tuple:
         return self.fmu.component, group.refs, len(group.refs), group.buffer, len(group.refs)
