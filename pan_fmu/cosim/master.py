@@ -390,8 +390,9 @@ class _Run:
         return self.result(ending)
 
     def result(self, ending: _Ending | None = None) -> CosimResult:
-        extra = {} if ending is None else {"status": ENDED, "ended_by": ending.slave.name,
-                                           "last_successful_time": ending.time}
+        extra = {} if ending is None else {
+            "status": ENDED, "ended_by": ending.slave.name,
+            "ended_call": f"fmi{ending.slave.version}DoStep", "last_successful_time": ending.time}
         return _result(self.recorder.result(), self.log, self.notes, **extra)
 
     def _guarded(self, time: float, work: Callable, *arguments):

@@ -8,8 +8,9 @@ attributes:
 ``status``
     ``"completed"`` (every step made up to the stop time) or ``"ended"`` (an FMU ended the run:
     fmi2Discard or fmi3Discard from its step, or FMI 3.0's ``terminateSimulation``);
-``ended_by``, ``last_successful_time``
-    the FMU that ended the run and the time it reached (None when completed);
+``ended_by``, ``ended_call``, ``last_successful_time``
+    the FMU that ended the run, the call that did (``fmi2DoStep``, ``fmi3DoStep``) and the time
+    it reached (None when completed);
 ``messages``
     every log message of the FMUs (:class:`~pan_fmu.cosim.messages.Message`);
 ``warnings``
@@ -31,8 +32,8 @@ import numpy as np
 __all__ = ["COMPLETED", "CosimResult", "ENDED"]
 
 COMPLETED, ENDED = "completed", "ended"
-_ATTRIBUTES = {"status": COMPLETED, "ended_by": None, "last_successful_time": None,
-               "messages": (), "warnings": ()}
+_ATTRIBUTES = {"status": COMPLETED, "ended_by": None, "ended_call": None,
+               "last_successful_time": None, "messages": (), "warnings": ()}
 
 
 class CosimResult(np.ndarray):
@@ -40,6 +41,7 @@ class CosimResult(np.ndarray):
 
     status: str
     ended_by: str | None
+    ended_call: str | None
     last_successful_time: float | None
     messages: list
     warnings: list[str]

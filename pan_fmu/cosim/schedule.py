@@ -96,7 +96,7 @@ def algebraic_loops(
     >>> links = [Connection("a", "y", "b", "u"), Connection("b", "y", "a", "u")]
     >>> deps = {"a": {"y": frozenset({"u"})}, "b": {"y": None}}
     >>> [str(c) for c in algebraic_loops(["a", "b"], links, deps)[0]]
-    ['b.y -> a.u', 'a.y -> b.u']
+    ['a.y -> b.u', 'b.y -> a.u']
     """
     forced = [c for c in connections
               if feeds_through(dependencies[c.end_component], c.end_variable)]

@@ -56,9 +56,10 @@ def simulate_run(settings: RunSettings, build_dir: str | Path = BUILD_DIR) -> np
     ValueError
         If the archive or a parameter is invalid (from :func:`pan_fmu.cosim.simulate`).
     pan_fmu.cosim.CosimError
-        If an FMU fails; it carries the rows recorded until then.
+        If an FMU fails, or ends the run before its stop time (fmi2Discard: a report of part of
+        a run would compare what it cannot); it carries the rows recorded until then.
     """
-    from pan_fmu.cosim import read_ssp, simulate
+    from pan_fmu.cosim import CosimError, read_ssp, simulate
     from pan_fmu.cosim.archive import unpacked
 
     ssp = Path(build_dir) / f"{settings.scenario}.ssp"
@@ -66,7 +67,13 @@ def simulate_run(settings: RunSettings, build_dir: str | Path = BUILD_DIR) -> np
         raise FileNotFoundError(f"{ssp} not found: run `pan-fmu build` first")
     with unpacked(ssp, prefix="pan_fmu_run_") as folder:
         system = read_ssp(ssp, folder).with_parameters(settings.parameters())
-        return simulate(system, stop_time=settings.model.stop_time, algorithm=settings.algorithm)
+        result = simulate(system, stop_time=settings.model.stop_time,
+                          algorithm=settings.algorithm)
+    if result.status != "completed":
+        raise CosimError(result.ended_by, result.ended_call, result.last_successful_time,
+                         f"it ended the run before its stop time, {settings.model.stop_time:g} s",
+                         result)
+    return result
 
 
 def run_metrics(result: np.ndarray, settings: RunSettings,
