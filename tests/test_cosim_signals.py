@@ -471,6 +471,23 @@ def test_an_integer_too_large_for_its_input_stops_the_run_naming_it(fmus):
     assert error.value.time == pytest.approx(1.28) and len(error.value.result) == 129
 
 
+def test_pack_ssp_writes_fmi3_parameters_in_ssp_types_or_refuses_them(fmus, tmp_path):
+    """A UInt64 start value within SSP 1.0's 32-bit ssv:Integer is packed and read back; one
+    beyond it runs (the master sets it as a UInt64) but is not packed."""
+    small = System("p", (Component("s", fmus["signals3"], {"big_in": 7, "gain": 2.0}),),
+                   stop_time=0.2, step_size=H)
+    ssp = pack_ssp(small, tmp_path / "small.ssp")
+    with unpacked(ssp) as folder:
+        assert read_ssp(ssp, folder).component("s").parameters == {"big_in": 7, "gain": 2.0}
+    assert simulate(ssp, record=["s.big_copy"])["s.big_copy"][-1] == 7
+    large = System("p", (Component("s", fmus["signals3"], {"big_in": 2**40}),), stop_time=0.2,
+                   step_size=H)
+    assert simulate(large, record=["s.big_copy"])["s.big_copy"][-1] == 2**40
+    with pytest.raises(ValueError, match=r"big_in: 1099511627776 does not fit SSP 1\.0's "
+                                         "32-bit ssv:Integer"):
+        pack_ssp(large, tmp_path / "large.ssp")
+
+
 def test_an_fmi3_fmu_without_a_binary_for_this_platform_is_named(fmus, tmp_path):
     broken = tmp_path / "nobinary.fmu"
     with zipfile.ZipFile(fmus["signals3"]) as src, zipfile.ZipFile(broken, "w") as dst:
