@@ -180,8 +180,7 @@ def test_the_python_step_loop_gives_the_bits_of_the_compiled_stepper(runs, archi
 
 @pytest.mark.parametrize("scenario", ["scalar", "vessel"])
 def test_libcosim_reproduces_our_jacobi_run_of_the_same_archive(runs, scenario):
-    """Every value to the bit (the start values exchanged as libcosim exchanges them, in
-    Jacobi sweeps); the times in the last bits (libcosim counts nanoseconds)."""
+    """Every value to the bit; the times in the last bits (libcosim counts nanoseconds)."""
     ours = runs["ours", "jacobi", scenario, False]
     theirs = runs["libcosim", "jacobi", scenario, False]
     assert ours.dtype.names == theirs.dtype.names
