@@ -28,10 +28,10 @@ from pan_fmu.cosim import (
     Connection,
     CosimError,
     System,
-    master,
     pack_ssp,
     read_ssp,
     simulate,
+    slaves,
     stepper,
 )
 from pan_fmu.cosim.archive import check_members, unpacked
@@ -49,20 +49,6 @@ def fmus(tmp_path_factory) -> dict[str, Path]:
                                    project_files=[SOURCES / "_structure.py"])
         for name in ("Integrator", "Gain", "Feedthrough", "Counter")
     }
-
-
-@pytest.fixture(params=["compiled", "python"])
-def steps(request, monkeypatch) -> str:
-    """Each of the master's step loops: the compiled stepper (``pan_fmu.cosim.stepper``,
-    compiled here), and the Python loop that runs where it cannot be compiled."""
-    stepper.library.cache_clear()
-    if request.param == "python":
-        monkeypatch.setenv(stepper.ENVIRONMENT, "0")
-        assert stepper.library() is None
-    else:
-        assert stepper.library() is not None
-    yield request.param
-    stepper.library.cache_clear()
 
 
 def loop(fmus, x0=2.0, g=-0.5, fail_time=1e30, stop=1.0, interrupt_time=1e30) -> System:
@@ -175,8 +161,10 @@ def test_failing_fmu_names_itself_the_call_and_the_time_and_keeps_the_rows(fmus,
     error = caught.value
     assert (error.component, error.call) == ("integ", "fmi2DoStep")
     assert error.time == pytest.approx(0.5)
-    assert str(error) == ("FMU 'integ': fmi2DoStep failed at t = 0.5 s: fmi2DoStep failed with "
-                          "status 2 (discard).; FMU log: refusing to step at t = 0.5")
+    assert str(error).startswith(
+        "FMU 'integ': fmi2DoStep failed at t = 0.5 s: fmi2DoStep failed with status 4 (fatal).; "
+        "FMU log: refusing to step at t = 0.5 | ")
+    assert error.result.messages[0] == ("integ", 0, "logAll", "refusing to step at t = 0.5")
     x, _ = reference_loop(2.0, -0.5, 5, False)
     np.testing.assert_allclose(error.result["integ.x"], x, atol=1e-15)
 
@@ -188,7 +176,7 @@ def test_fmu_failing_its_initialisation_is_named(fmus):
     with pytest.raises(CosimError, match=r"FMU 'integ': fmi2ExitInitializationMode failed at t = 0"
                        ) as caught:
         simulate(bad)
-    assert len(caught.value.result) == 0 and caught.value.result.dtype.names == ("time",)
+    assert len(caught.value.result) == 0 and caught.value.result.dtype.names[0] == "time"
 
 
 def test_no_fmi_call_after_fmi2fatal(fmus, monkeypatch):
@@ -201,7 +189,7 @@ def test_no_fmi_call_after_fmi2fatal(fmus, monkeypatch):
         log = calls.setdefault(instanceName, [])
         return FMU2Slave(*args, instanceName=instanceName, fmiCallLogger=log.append, **kwargs)
 
-    monkeypatch.setattr(master, "FMU2Slave", logged)
+    monkeypatch.setattr(slaves, "FMU2Slave", logged)
     system = loop(fmus)
     bad = System("init", (system.components[1],
                           Component("integ", fmus["Integrator"], {"k": float("nan")})),
@@ -263,7 +251,7 @@ fmu.setDebugLogging(True, [])
 fmu.setupExperiment(startTime=0.0)
 fmu.enterInitializationMode()
 fmu.exitInitializationMode()
-fmu.setReal([v.valueReference for v in md.modelVariables if v.name == "fail_time"], [0.0])
+fmu.setReal([v.valueReference for v in md.modelVariables if v.name == "discard_time"], [0.0])
 try:
     fmu.doStep(0.0, 0.1)  # logs its refusal, then answers fmi2Discard
 except Exception as error:
@@ -273,7 +261,7 @@ print("still running")
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
                           timeout=120)
     assert done.returncode == 0, done.stderr[-2000:]
-    assert "refusing to step at t = 0.0" in done.stdout and "still running" in done.stdout
+    assert "discarding the step from t = 0.0" in done.stdout and "still running" in done.stdout
 
 
 def test_ssp_round_trip_keeps_structure_parameters_and_experiment(fmus, tmp_path):
