@@ -39,8 +39,8 @@ print("built", plant.name, controller.name, allocator.name, "(each checked by fm
 
 # the allocator pairs each y with the command that produced it: one output ago when the plant
 # steps first (Gauss-Seidel), two under Jacobi (each of the links u -> plant, plant -> y is
-# one step late)
-delay = {"gauss-seidel": 1, "jacobi": 2}[args.algorithm]
+# one step late). Its default, measurement_delay = 0, finds that itself; the output `delay`
+# says which it uses.
 links = [("plant", f"q[{i}]", "controller", f"q[{i}]") for i in range(1, 5)]
 links += [("plant", f"dq[{i}]", "controller", f"dq[{i}]") for i in range(1, 5)]
 links += [("controller", f"v[{i}]", "allocator", f"v[{i}]") for i in range(1, 5)]
@@ -49,7 +49,7 @@ links += [("allocator", f"u[{j}]", "plant", f"u[{j}]") for j in range(1, 7)]
 system = System(
     "hexacopter",
     (Component("plant", plant), Component("controller", controller),
-     Component("allocator", allocator, {"measurement_delay": delay})),
+     Component("allocator", allocator)),
     tuple(Connection(*link) for link in links), stop_time=args.stop_time, step_size=0.01)
 ssp = pack_ssp(system, args.out / "hexacopter.ssp")
 print("packed", ssp)
@@ -62,4 +62,5 @@ for row in range(0, len(result), 100):
     print(f"{result['time'][row]:6.2f} {result['plant.q[1]'][row]:8.4f} "
           f"{result['allocator.status'][row]:6d}  {np.array2string(w_hat[row], precision=2)}")
 print(f"{args.algorithm}: {result.status}, {len(result)} rows, {len(result.warnings)} warnings; "
-      f"u within [{u.min():.3f}, {u.max():.3f}]; final w_hat[2] = {w_hat[-1, 1]:.3f}")
+      f"u within [{u.min():.3f}, {u.max():.3f}]; final w_hat[2] = {w_hat[-1, 1]:.3f}; "
+      f"measurement delay found: {result['allocator.delay'][-1]}")

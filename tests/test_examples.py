@@ -94,6 +94,7 @@ def check_cosimulate_own_fmus(out: str, folder: Path) -> None:
     (low, high), = re.findall(r"gauss-seidel: completed, 301 rows, 0 warnings; u within "
                               r"\[([0-9.]+), ([0-9.]+)\]", out)
     assert 0.0 <= float(low) <= float(high) <= 1.0
+    assert "measurement delay found: 1" in out  # the FMU's default finds it
     altitude = [float(a) for a in re.findall(r"^ *[0-9.]+ +(-?[0-9.]+) +[0-3]  \[", out,
                                              re.MULTILINE)]
     assert len(altitude) == 4 and altitude[0] == 0.0 and 0.5 < altitude[-1] < 1.5
